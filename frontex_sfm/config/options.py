@@ -1,0 +1,80 @@
+"""Options of every stage, with their defaults written once, here.
+
+The CLI flags, the YAML job files and the Python API all build these models; unknown keys are
+errors (``extra="forbid"``) so a typo in a YAML file is caught.
+"""
+
+from __future__ import annotations
+
+from typing import Literal, Union
+
+from pydantic import BaseModel, ConfigDict, Field, PositiveFloat, PositiveInt
+
+
+class _Options(BaseModel):
+    model_config = ConfigDict(extra="forbid", validate_assignment=True)
+
+
+CameraModelName = Literal["SIMPLE_PINHOLE", "PINHOLE", "SIMPLE_RADIAL", "RADIAL", "OPENCV", "FULL_OPENCV"]
+
+
+class CalibrateOptions(_Options):
+    """Camera calibration from 2D-3D control points (normalised DLT, then Levenberg-Marquardt)."""
+
+    camera_model: CameraModelName = Field(
+        "PINHOLE", description="COLMAP camera model fitted in the refinement (zero skew)")
+    robust: bool = Field(False, description="robust (Cauchy) loss and outlier rejection")
+    outlier_threshold_px: PositiveFloat = Field(
+        4.0, description="with robust: points whose reprojection error exceeds this are dropped")
+
+
+class CheckOptions(_Options):
+    """Checking COLMAP cameras against control points; thresholds of the verdicts."""
+
+    focal_suspicious_pct: PositiveFloat = 2.0
+    focal_failed_pct: PositiveFloat = 5.0
+    rotation_suspicious_deg: PositiveFloat = 0.5
+    rotation_failed_deg: PositiveFloat = 1.5
+    reprojection_suspicious_px: PositiveFloat = 3.0
+    reprojection_failed_px: PositiveFloat = 10.0
+    outlier_threshold: PositiveFloat = Field(
+        5.0, description="a control point is an outlier when its alignment residual exceeds this "
+                         "many times the median residual")
+
+
+class ExportOptions(_Options):
+    """How the textured model is written."""
+
+    formats: list[Literal["glb", "wrl", "obj"]] = Field(default_factory=lambda: ["glb", "wrl", "obj"])
+    image_format: Literal["png", "jpeg"] = "png"
+    jpeg_quality: int = Field(90, ge=1, le=100)
+    y_up: bool = Field(False, description="rotate the model so +Y is up in the glTF file "
+                                          "(the scene's +Z becomes glTF +Y)")
+    unlit: bool = Field(True, description="glTF material KHR_materials_unlit (photo textures)")
+
+
+class TextureOptions(_Options):
+    """Visibility, view selection, atlas and baking."""
+
+    texel_size: Union[Literal["auto"], PositiveFloat] = Field(
+        "auto", description='scene units per texel, or "auto": about the best photo\'s resolution '
+                            "on the faces, capped so the atlas fits max_pages pages")
+    max_page_size: PositiveInt = Field(8192, description="largest atlas page side, texels")
+    max_pages: PositiveInt = Field(4, description="with texel_size auto: at most this many pages")
+    gutter: int = Field(4, ge=1, le=64, description="texels of padding around every chart, filled outward")
+    view_selection: Literal["best", "graphcut"] = Field(
+        "best", description="best: the best-scoring photo per face")
+    score: Literal["area", "area_angle", "area_angle_border"] = Field(
+        "area_angle_border", description="view score per face and photo; see view_selection.py")
+    min_angle_cos: float = Field(0.1, ge=0.0, le=1.0,
+                                 description="photos seeing a face more obliquely than acos(this) do not paint it")
+    chart_strategy: Literal["auto", "xatlas", "front_planes"] = Field(
+        "auto", description="xatlas: xatlas's own charts; front_planes: charts of connected faces "
+                            "with the same view laid flat on their front plane, packed by xatlas; "
+                            "auto: xatlas up to xatlas_max_faces faces")
+    xatlas_max_faces: PositiveInt = 50000
+    visibility_resolution: PositiveInt = Field(
+        1600, description="long side, pixels, of the depth map ray cast per photo for occlusion")
+    depth_tolerance: PositiveFloat = Field(
+        0.01, description="a point is hidden when something is nearer than (1 - this) x its depth")
+    strict: bool = Field(False, description="fail on a missing or unreadable photo instead of skipping it")

@@ -1,0 +1,54 @@
+"""The product's output: a mesh with one atlas texture coordinate per vertex and atlas pages.
+
+Conventions:
+
+* ``vertices`` are the input mesh's vertices in the input frame and units, duplicated only where
+  a UV seam passes (``source_vertex`` maps each back to the input vertex index).
+* ``uvs`` follow glTF: (0, 0) is the top-left corner of a page image, u to the right, v down,
+  both in [0, 1] over the whole page (texel centres at (i + 0.5) / size). Exporters for formats
+  with a lower-left origin (OBJ, VRML97) write ``1 - v``.
+* Each face lies on one page, ``face_page[f]``; page images are (H, W, 3) uint8 RGB.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+
+@dataclass
+class TexturedMesh:
+    """A textured triangle mesh.
+
+    Attributes:
+        vertices: (V, 3) float64, input frame.
+        faces: (F, 3) int64 indices into vertices, counter-clockwise seen from outside.
+        uvs: (V, 2) float64 glTF-convention texture coordinates (see module docstring).
+        face_page: (F,) int64 atlas page of every face.
+        pages: list of (H, W, 3) uint8 RGB atlas images.
+        source_vertex: (V,) int64 index of each vertex in the input mesh.
+        report: figures of the run that made it (view per face, texel size, timings, ...).
+    """
+
+    vertices: np.ndarray
+    faces: np.ndarray
+    uvs: np.ndarray
+    face_page: np.ndarray
+    pages: list[np.ndarray]
+    source_vertex: np.ndarray | None = None
+    report: dict = field(default_factory=dict)
+
+    @property
+    def num_pages(self) -> int:
+        return len(self.pages)
+
+    def save(self, path: str | Path, **options) -> list[Path]:
+        """Write the model; the format follows the suffix (.glb, .gltf is not supported, .wrl, .obj).
+
+        Returns the list of files written (the model and its texture images).
+        """
+        from .export import save_textured_mesh
+
+        return save_textured_mesh(self, Path(path), **options)
