@@ -26,20 +26,64 @@ class CalibrateOptions(_Options):
     robust: bool = Field(False, description="robust (Cauchy) loss and outlier rejection")
     outlier_threshold_px: PositiveFloat = Field(
         4.0, description="with robust: points whose reprojection error exceeds this are dropped")
+    robust_loss: Literal["cauchy", "soft_l1"] = Field(
+        "cauchy", description="with robust: the loss of the robust fit (scale: half the outlier threshold)")
+    planarity_tolerance: PositiveFloat = Field(
+        0.01, description="a photo's control points are refused as (nearly) coplanar when their "
+                          "RMS distance from their best plane is below this fraction of their extent")
 
 
 class CheckOptions(_Options):
-    """Checking COLMAP cameras against control points; thresholds of the verdicts."""
+    """Checking COLMAP cameras against control points; thresholds of the verdicts.
 
-    focal_suspicious_pct: PositiveFloat = 2.0
-    focal_failed_pct: PositiveFloat = 5.0
-    rotation_suspicious_deg: PositiveFloat = 0.5
+    A photo is "failed" when any figure exceeds its *_failed threshold, "suspicious" when one
+    exceeds its *_suspicious threshold. The DLT comparisons (focal, principal point, rotation,
+    centre) apply to photos with at least ``dlt_min_points`` usable marks.
+    """
+
+    focal_suspicious_pct: PositiveFloat = Field(
+        3.0, description="COLMAP focal length vs the photo's own DLT, percent")
+    focal_failed_pct: PositiveFloat = 6.0
+    principal_point_suspicious_px: PositiveFloat = Field(
+        40.0, description="COLMAP principal point vs the DLT's, pixels")
+    principal_point_failed_px: PositiveFloat = 120.0
+    rotation_suspicious_deg: PositiveFloat = Field(
+        0.75, description="angle between the COLMAP and DLT camera rotations, degrees")
     rotation_failed_deg: PositiveFloat = 1.5
-    reprojection_suspicious_px: PositiveFloat = 3.0
+    centre_suspicious_rel: PositiveFloat = Field(
+        0.04, description="COLMAP vs DLT camera centre distance, as a fraction of the camera's "
+                          "distance to its control points")
+    centre_failed_rel: PositiveFloat = 0.10
+    reprojection_suspicious_px: PositiveFloat = Field(
+        3.0, description="RMS distance between the marks and the known points projected through "
+                         "the aligned COLMAP camera, pixels")
     reprojection_failed_px: PositiveFloat = 10.0
     outlier_threshold: PositiveFloat = Field(
         5.0, description="a control point is an outlier when its alignment residual exceeds this "
-                         "many times the median residual")
+                         "many times the median residual (a mark: this many times the photo's "
+                         "median reprojection error, and more than reprojection_failed_px)")
+    outlier_floor: PositiveFloat = Field(
+        0.001, description="the median residual used for outliers is at least this fraction of "
+                           "the control points' extent (RMS distance from their centroid)")
+    alignment_ransac_max_error: Union[PositiveFloat, None] = Field(
+        None, description="inlier distance of the RANSAC start of the alignment, control units; "
+                          "None: 5% of the control points' extent")
+    triangulation_max_error_px: PositiveFloat = Field(
+        4.0, description="a control point seen in 3+ photos drops the ray that reprojects worse "
+                         "than this (a bad camera or a mis-click), pixels")
+    dlt_min_points: int = Field(6, ge=6, description="marks a photo needs for its own DLT check")
+    dlt_verdict_min_points: int = Field(
+        8, ge=6, description="with fewer marks the photo's own DLT is too weakly determined (1-5 "
+                             "redundant equations) for its differences to change the verdict; they "
+                             "are reported as notes")
+    dlt_significance: PositiveFloat = Field(
+        5.0, description="a DLT difference counts only when it also exceeds this many standard "
+                         "deviations of the DLT's own estimate (few or bunched marks: large ones)")
+    on_failed: Literal["skip", "stop"] = Field(
+        "skip", description="texturing: leave failed photos out (skip) or stop the run (stop)")
+    align_to_control: bool = Field(
+        False, description="texturing: bring the cameras into the control frame (the mesh is a "
+                           "survey/CAD mesh in the control points' frame)")
 
 
 class ExportOptions(_Options):
@@ -62,7 +106,7 @@ class TextureOptions(_Options):
     max_page_size: PositiveInt = Field(8192, description="largest atlas page side, texels")
     max_pages: PositiveInt = Field(4, description="with texel_size auto: at most this many pages")
     gutter: int = Field(4, ge=1, le=64, description="texels of padding around every chart, filled outward")
-    view_selection: Literal["best", "graphcut"] = Field(
+    view_selection: Literal["best"] = Field(
         "best", description="best: the best-scoring photo per face")
     score: Literal["area", "area_angle", "area_angle_border"] = Field(
         "area_angle_border", description="view score per face and photo; see view_selection.py")

@@ -1,0 +1,49 @@
+"""Synthetic ground truth: scenes with a known true texture, photos rendered from them by ray
+casting, renderers to evaluate textured results from new viewpoints, and quality metrics.
+
+Used by the tests, the benchmarks and ``frontex demo``. Modules:
+
+* :mod:`.texture_fields` - procedural true textures (facade in per-face front frames; solid).
+* :mod:`.scenes` - scene builders returning :class:`SyntheticScene`.
+* :mod:`.render` - ray-cast photos (:func:`render_photo`), truth, textured-mesh and
+  projective-baseline renders.
+* :mod:`.metrics` - PSNR, SSIM, sharpness.
+* :mod:`.workspace` - write a scene as a COLMAP workspace.
+"""
+
+from .metrics import psnr, sharpness, ssim
+from .render import (
+    DEFAULT_BACKGROUND,
+    MeshCaster,
+    Photometric,
+    RayHits,
+    bilinear,
+    camera_rays,
+    cast_pixels,
+    pixel_samples,
+    render_photo,
+    render_photos,
+    render_projective,
+    render_textured,
+    render_truth,
+)
+from .scenes import (
+    SyntheticScene,
+    benchmark_scene,
+    building_scene,
+    curved_scene,
+    demo_scene,
+    look_at,
+    occlusion_scene,
+)
+from .texture_fields import FaceFrames, FacadeTexture, SolidTexture, TextureField
+from .workspace import undistort_photo, write_colmap_workspace, write_scene_mesh
+
+__all__ = [
+    "DEFAULT_BACKGROUND", "FaceFrames", "FacadeTexture", "MeshCaster", "Photometric", "RayHits",
+    "SolidTexture", "SyntheticScene", "TextureField", "benchmark_scene", "bilinear", "building_scene",
+    "camera_rays", "cast_pixels", "curved_scene", "demo_scene", "look_at", "occlusion_scene",
+    "pixel_samples", "psnr", "render_photo", "render_photos", "render_projective", "render_textured",
+    "render_truth", "sharpness", "ssim", "undistort_photo", "write_colmap_workspace",
+    "write_scene_mesh",
+]

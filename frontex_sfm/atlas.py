@@ -1,0 +1,307 @@
+"""Atlas: charts of faces laid flat at one texel density, packed into pages.
+
+Texel coordinates (used throughout baking): x to the right, y down, in texels from the
+top-left corner of a page; texel (i, j) covers [i, i+1) x [j, j+1), its centre is (i+0.5, j+0.5).
+glTF uv = texel / page size.
+
+Strategies (``chart_strategy``):
+
+* ``xatlas``: xatlas computes charts and packs them (best charts; about 10 s per 80k faces).
+* ``front_planes``: for dense meshes. Faces sharing the chosen photo and a normal direction bin
+  (26 directions, so normals in a chart stay within about 25 degrees of each other) form
+  connected charts; each chart is laid flat on its own front plane (the plane of its mean
+  normal, its long axis along the page's x), so every face keeps nearly its true shape at one
+  texel density, and the charts' rectangles are packed on shelves. xatlas's packer was measured
+  too slow for 10^5 charts, so shelves are packed here.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+
+from .errors import FrontexError
+from .progress import log
+
+PACKING_EFFICIENCY = 0.6  # fraction of a page charts fill, for sizing; measured 0.6-0.8
+
+
+@dataclass
+class Atlas:
+    """Charts and their place on the pages.
+
+    Attributes:
+        corner_texel: (F, 3, 2) float64 texel coordinates of each face corner (see module doc).
+        face_page: (F,) int64 page of each face.
+        page_sizes: list of (width, height) in texels, one per page.
+        vertex_source: (V',) int64 mesh vertex behind each atlas vertex (split along chart seams).
+        atlas_faces: (F, 3) int64 faces over the atlas vertices.
+        chart_of_face: (F,) int64.
+        texel_size: scene units per texel.
+        strategy: "xatlas" or "front_planes".
+    """
+
+    corner_texel: np.ndarray
+    face_page: np.ndarray
+    page_sizes: list[tuple[int, int]]
+    vertex_source: np.ndarray
+    atlas_faces: np.ndarray
+    chart_of_face: np.ndarray
+    texel_size: float
+    strategy: str
+
+    @property
+    def num_charts(self) -> int:
+        return int(self.chart_of_face.max()) + 1 if len(self.chart_of_face) else 0
+
+    def vertex_uvs(self) -> np.ndarray:
+        """(V', 2) glTF uvs (texel / page size) of the atlas vertices."""
+        uv = np.zeros((len(self.vertex_source), 2))
+        sizes = np.asarray(self.page_sizes, dtype=np.float64)[self.face_page]  # (F, 2)
+        uv[self.atlas_faces.ravel()] = (self.corner_texel / sizes[:, None, :]).reshape(-1, 2)
+        return uv
+
+
+def auto_texel_size(areas: np.ndarray, best_ppu: np.ndarray, max_page_size: int, max_pages: int) -> float:
+    """Texel size (scene units) matching the best photos' resolution, capped to fit the pages.
+
+    Args:
+        areas: (F,) face areas, units^2. best_ppu: (F,) photo pixels per unit of each face's best
+            photo (0 for faces no photo sees).
+    """
+    seen = best_ppu > 0
+    if not seen.any():
+        raise FrontexError("No photo sees any face of the mesh, so no texel size can be chosen. "
+                           "Check that the mesh and the cameras are in the same frame (align them "
+                           "with control points: frontex check --write-aligned).")
+    order = np.argsort(best_ppu[seen], kind="stable")
+    cum = np.cumsum(areas[seen][order])
+    texels_per_unit = float(best_ppu[seen][order][np.searchsorted(cum, 0.5 * cum[-1])])
+    capacity = max_pages * float(max_page_size) ** 2 * PACKING_EFFICIENCY
+    cap = np.sqrt(capacity / max(float(areas.sum()), 1e-300))
+    if texels_per_unit > cap:
+        log.info("texel size: photos resolve %.4g units/texel; capped to %.4g to fit %d page(s) of %d",
+                 1 / texels_per_unit, 1 / cap, max_pages, max_page_size)
+        texels_per_unit = cap
+    return 1.0 / texels_per_unit
+
+
+# ----------------------------------------------------------------------------------- xatlas
+def xatlas_charts(vertices: np.ndarray, faces: np.ndarray, texel_size: float, max_page_size: int,
+                  gutter: int) -> Atlas:
+    """Charts and packing by xatlas at ``1 / texel_size`` texels per unit."""
+    import xatlas
+
+    areas = 0.5 * np.linalg.norm(np.cross(vertices[faces[:, 1]] - vertices[faces[:, 0]],
+                                          vertices[faces[:, 2]] - vertices[faces[:, 0]]), axis=1)
+    tpu = 1.0 / texel_size
+    needed = areas.sum() * tpu ** 2 / PACKING_EFFICIENCY
+    atlas = xatlas.Atlas()
+    # xatlas works in float32: shift to the centroid so survey coordinates keep their precision.
+    local = (vertices - vertices.mean(axis=0)).astype(np.float32)
+    atlas.add_mesh(local, faces.astype(np.uint32))
+    chart_options = xatlas.ChartOptions()
+    pack_options = xatlas.PackOptions()
+    pack_options.padding = int(gutter)
+    pack_options.texels_per_unit = float(tpu)
+    pack_options.bilinear = True
+    pack_options.rotate_charts = True
+    pack_options.create_image = False
+    # One page of the size the charts need when they fit, else fixed-size pages.
+    pack_options.resolution = 0 if needed < 0.8 * max_page_size ** 2 else int(max_page_size)
+    atlas.generate(chart_options, pack_options)
+    if atlas.width > max_page_size or atlas.height > max_page_size:
+        pack_options.resolution = int(max_page_size)
+        atlas = xatlas.Atlas()
+        atlas.add_mesh(local, faces.astype(np.uint32))
+        atlas.generate(chart_options, pack_options)
+    vmapping, indices, uvs = atlas[0]
+    if len(indices) != len(faces):
+        raise RuntimeError(f"xatlas returned {len(indices)} faces for {len(faces)}")
+    page_of_vertex, chart_of_vertex = atlas.get_mesh_vertex_assignment(0)
+    size = np.array([atlas.width, atlas.height], dtype=np.float64)
+    indices = np.asarray(indices, dtype=np.int64)
+    face_page = np.asarray(page_of_vertex, dtype=np.int64)[indices[:, 0]]
+    chart = np.asarray(chart_of_vertex, dtype=np.int64)[indices[:, 0]]
+    # Chart ids in xatlas restart per page: make them global.
+    key = face_page * (chart.max() + 1) + chart
+    _, chart_global = np.unique(key, return_inverse=True)
+    return Atlas(
+        corner_texel=np.asarray(uvs, dtype=np.float64)[indices] * size,
+        face_page=face_page,
+        page_sizes=[(int(atlas.width), int(atlas.height))] * int(atlas.atlas_count),
+        vertex_source=np.asarray(vmapping, dtype=np.int64),
+        atlas_faces=indices,
+        chart_of_face=chart_global.astype(np.int64),
+        texel_size=float(texel_size),
+        strategy="xatlas",
+    )
+
+
+# ----------------------------------------------------------------------------- front planes
+def _direction_bins() -> np.ndarray:
+    """(26, 3) unit directions: the faces, edges and corners of a cube."""
+    d = np.array([(x, y, z) for x in (-1, 0, 1) for y in (-1, 0, 1) for z in (-1, 0, 1) if (x, y, z) != (0, 0, 0)],
+                 dtype=np.float64)
+    return d / np.linalg.norm(d, axis=1, keepdims=True)
+
+
+def face_adjacency(faces: np.ndarray) -> np.ndarray:
+    """(E, 2) pairs of faces that share an edge (non-manifold edges give every pair)."""
+    edges = np.sort(faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
+    owner = np.repeat(np.arange(len(faces)), 3)
+    order = np.lexsort((edges[:, 1], edges[:, 0]))
+    edges, owner = edges[order], owner[order]
+    same = (edges[1:] == edges[:-1]).all(axis=1)
+    return np.stack([owner[:-1][same], owner[1:][same]], axis=1)
+
+
+def _connected_charts(faces: np.ndarray, group: np.ndarray) -> np.ndarray:
+    """Chart id (F,) = connected component of faces with the same group key."""
+    pairs = face_adjacency(faces)
+    pairs = pairs[group[pairs[:, 0]] == group[pairs[:, 1]]]
+    n = len(faces)
+    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+    _, labels = connected_components(graph, directed=False)
+    return labels.astype(np.int64)
+
+
+def _chart_frames(normals: np.ndarray, areas: np.ndarray, chart: np.ndarray, n_charts: int):
+    """Per chart: mean unit normal n and in-plane axes (a, c), (n_charts, 3) each."""
+    n = np.zeros((n_charts, 3))
+    np.add.at(n, chart, normals * areas[:, None])
+    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
+    up = np.where(np.abs(n[:, 2:3]) < 0.9, [[0.0, 0.0, 1.0]], [[0.0, 1.0, 0.0]])
+    a = np.cross(up, n)
+    a /= np.linalg.norm(a, axis=1, keepdims=True)
+    c = np.cross(n, a)
+    return n, a, c
+
+
+def _flatten(vertices, faces, normals, areas, chart, tpu):
+    """Lay every chart flat on its front plane: (F, 3, 2) texel coordinates from each chart's min corner."""
+    n_charts = int(chart.max()) + 1
+    _, a, c = _chart_frames(normals, areas, chart, n_charts)
+    tri = vertices[faces] - vertices[faces[:, 0]].mean(axis=0)  # shifted: float precision
+    pts = np.stack([np.einsum("fkd,fd->fk", tri, a[chart]), np.einsum("fkd,fd->fk", tri, c[chart])], axis=-1) * tpu
+    # Rotate each chart to its principal axes so its bounding rectangle is tight and wide.
+    w = np.repeat(areas, 3)
+    flat = pts.reshape(-1, 2)
+    ch = np.repeat(chart, 3)
+    sw = np.bincount(ch, w, n_charts) + 1e-300
+    mx = np.bincount(ch, w * flat[:, 0], n_charts) / sw
+    my = np.bincount(ch, w * flat[:, 1], n_charts) / sw
+    dx, dy = flat[:, 0] - mx[ch], flat[:, 1] - my[ch]
+    sxx = np.bincount(ch, w * dx * dx, n_charts)
+    syy = np.bincount(ch, w * dy * dy, n_charts)
+    sxy = np.bincount(ch, w * dx * dy, n_charts)
+    theta = 0.5 * np.arctan2(2 * sxy, sxx - syy)
+    cs, sn = np.cos(theta)[ch], np.sin(theta)[ch]
+    rx, ry = cs * dx + sn * dy, -sn * dx + cs * dy
+    lo_x = np.full(n_charts, np.inf)
+    lo_y = np.full(n_charts, np.inf)
+    np.minimum.at(lo_x, ch, rx)
+    np.minimum.at(lo_y, ch, ry)
+    out = np.stack([rx - lo_x[ch], ry - lo_y[ch]], axis=1).reshape(-1, 3, 2)
+    return out
+
+
+def _chart_extent(local: np.ndarray, chart: np.ndarray, n_charts: int) -> np.ndarray:
+    """(n_charts, 2) width and height of each chart's bounding rectangle, texels."""
+    ext = np.zeros((n_charts, 2))
+    np.maximum.at(ext, chart, local.max(axis=1))
+    return ext
+
+
+def _split_large_charts(local, chart, limit):
+    """Cut charts wider or taller than ``limit`` texels into grid cells of that size (by face centroid)."""
+    centre = local.mean(axis=1)
+    cell = np.floor(centre / limit).astype(np.int64)
+    key = np.stack([chart, cell[:, 0], cell[:, 1]], axis=1)
+    _, new_chart = np.unique(key, axis=0, return_inverse=True)
+    return new_chart.ravel().astype(np.int64)
+
+
+def shelf_pack(extent: np.ndarray, page_size: int, gutter: int) -> tuple[np.ndarray, np.ndarray, int]:
+    """Pack rectangles (n, 2) of texels on shelves, tallest first, ``gutter`` texels around each.
+
+    Returns:
+        offset: (n, 2) top-left texel of each rectangle's content on its page.
+        page: (n,) page index.
+        n_pages: int.
+    """
+    size = np.ceil(extent).astype(np.int64) + 2 * gutter + 1
+    if (size > page_size).any():
+        raise FrontexError(f"a chart of {size.max()} texels does not fit a page of {page_size}; "
+                           "raise max_page_size or the texel size")
+    order = np.lexsort((np.arange(len(size)), -size[:, 0], -size[:, 1]))
+    offset = np.zeros((len(size), 2), dtype=np.int64)
+    page = np.zeros(len(size), dtype=np.int64)
+    x = y = shelf_h = p = 0
+    for i in order.tolist():  # one step per chart, not per texel
+        w, h = int(size[i, 0]), int(size[i, 1])
+        if x + w > page_size:
+            x, y, shelf_h = 0, y + shelf_h, 0
+        if y + h > page_size:
+            x, y, shelf_h, p = 0, 0, 0, p + 1
+        offset[i] = (x + gutter, y + gutter)
+        page[i] = p
+        x += w
+        shelf_h = max(shelf_h, h)
+    return offset, page, p + 1
+
+
+def front_plane_charts(vertices, faces, normals, areas, label, texel_size, max_page_size, gutter) -> Atlas:
+    """Charts of connected faces with the same chosen photo and normal bin, on their front planes."""
+    bins = np.argmax(normals @ _direction_bins().T, axis=1)
+    group = (label.astype(np.int64) + 1) * 32 + bins
+    chart = _connected_charts(faces, group)
+    tpu = 1.0 / texel_size
+    local = _flatten(vertices, faces, normals, areas, chart, tpu)
+    limit = 0.5 * (max_page_size - 2 * gutter - 2)
+    ext = _chart_extent(local, chart, int(chart.max()) + 1)
+    if (ext > limit).any():
+        chart = _split_large_charts(local, chart, limit)
+        local = _flatten(vertices, faces, normals, areas, chart, tpu)
+    n_charts = int(chart.max()) + 1
+    ext = _chart_extent(local, chart, n_charts)
+    # A page only as large as the charts need (square, multiple of 64), up to max_page_size.
+    need = float(np.sum((np.ceil(ext) + 2 * gutter + 1).prod(axis=1))) / 0.75
+    side = int(min(max_page_size, max(64, np.ceil(np.sqrt(need) / 64) * 64), ))
+    side = max(side, int(np.ceil(ext.max())) + 2 * gutter + 1)
+    while True:
+        offset, page, n_pages = shelf_pack(ext, side, gutter)
+        if n_pages == 1 or side >= max_page_size:
+            break
+        side = min(max_page_size, int(np.ceil(side * 1.15 / 64) * 64))
+    corner = local + offset[chart][:, None, :]
+    key = chart[:, None] * len(vertices) + faces
+    uniq, inverse = np.unique(key.ravel(), return_inverse=True)
+    return Atlas(
+        corner_texel=corner,
+        face_page=page[chart],
+        page_sizes=[(side, side)] * n_pages,
+        vertex_source=(uniq % len(vertices)).astype(np.int64),
+        atlas_faces=inverse.reshape(-1, 3).astype(np.int64),
+        chart_of_face=chart,
+        texel_size=float(texel_size),
+        strategy="front_planes",
+    )
+
+
+def build_atlas(vertices, faces, normals, areas, label, *, texel_size: float, max_page_size: int,
+                gutter: int, strategy: str = "auto", xatlas_max_faces: int = 50000) -> Atlas:
+    """Charts + packing with the chosen strategy (see module docstring).
+
+    Args:
+        vertices: (V, 3); faces: (F, 3) faces to texture; normals: (F, 3); areas: (F,);
+        label: (F,) chosen photo per face (-1 none), used by front_planes.
+    """
+    if strategy == "auto":
+        strategy = "xatlas" if len(faces) <= xatlas_max_faces else "front_planes"
+    if strategy == "xatlas":
+        return xatlas_charts(vertices, faces, texel_size, max_page_size, gutter)
+    return front_plane_charts(vertices, faces, normals, areas, label, texel_size, max_page_size, gutter)

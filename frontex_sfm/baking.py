@@ -1,0 +1,396 @@
+"""Baking: every atlas texel painted from its photo through the exact face-to-photo map.
+
+For a face with corners X0, X1, X2 (scene frame) at texel coordinates p0, p1, p2 the map from
+texel coordinates p = (x, y) to the 3D point is affine inside the face:
+``X(p) = A_f p + b_f`` with ``A_f = [X1 - X0, X2 - X0] [p1 - p0, p2 - p0]^-1`` and
+``b_f = X0 - A_f p0``. For a pinhole photo the texel-to-photo map is then the exact homography
+``H = K [R A_f | R b_f + t]`` (METHOD.md section 5; for a flat chart this is the paper's front
+texture); for a photo with lens distortion X(p) goes through the COLMAP camera model instead.
+
+Each texel is painted from the best photo of its face that sees the texel's own 3D point (the
+depth test of visibility.py): where the best photo's view of a texel is hidden, the next best
+photo paints it. The photo is sampled with a filter matched to the texel's footprint: trilinear
+interpolation in a Gaussian pyramid (cv2.pyrDown) at the level where one texel covers about one
+pixel, never point sampling. Photos are streamed: one photo and its pyramid in memory at a time.
+
+Texel conventions: see atlas.py (texel (i, j) centre at (i + 0.5, j + 0.5), y down).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from .atlas import Atlas
+from .cameras.view import View, cam_to_img, world_to_cam
+from .errors import FrontexError
+from .progress import log
+from .view_selection import ViewCandidates
+from .visibility import DepthMap, points_visible
+
+RASTER_CHUNK = 8_000_000  # candidate texels per rasterisation chunk (bounds memory)
+SAMPLE_CHUNK = 4_000_000  # texels per sampling chunk
+_REMAP_COLS = 4096  # cv2.remap wants maps well below SHRT_MAX columns
+
+
+@dataclass
+class BakeResult:
+    """Pages and figures of the baking stage.
+
+    Attributes:
+        pages: list of (H, W, 3) uint8 RGB.
+        texels_painted: texels painted from a photo.
+        texels_unseen: chart texels that no photo sees (filled from painted neighbours).
+        texels_fallback: texels painted from a photo other than their face's best (best one hidden).
+        texels_per_view: (n_views,) int64 texels painted by each photo.
+        face_view_used: (F,) int64 photo that painted most of each face's texels (-1 none).
+        skipped_photos: names of photos that could not be read.
+    """
+
+    pages: list[np.ndarray]
+    texels_painted: int = 0
+    texels_unseen: int = 0
+    texels_fallback: int = 0
+    texels_per_view: np.ndarray | None = None
+    skipped_photos: list[str] = field(default_factory=list)
+
+
+def face_affine_maps(vertices: np.ndarray, faces: np.ndarray, corner_texel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per-face affine map texel -> scene point, ``X = A p + b``.
+
+    Returns:
+        A: (F, 3, 2), b: (F, 3) (scene units per texel, scene units).
+    """
+    X = vertices[faces]
+    E = np.stack([X[:, 1] - X[:, 0], X[:, 2] - X[:, 0]], axis=2)  # (F, 3, 2)
+    U = np.stack([corner_texel[:, 1] - corner_texel[:, 0], corner_texel[:, 2] - corner_texel[:, 0]], axis=2)
+    det = U[:, 0, 0] * U[:, 1, 1] - U[:, 0, 1] * U[:, 1, 0]
+    det = np.where(np.abs(det) > 1e-12, det, 1e-12)
+    U_inv = np.stack([np.stack([U[:, 1, 1], -U[:, 0, 1]], 1), np.stack([-U[:, 1, 0], U[:, 0, 0]], 1)], 1) / det[:, None, None]
+    A = E @ U_inv
+    b = X[:, 0] - np.einsum("fij,fj->fi", A, corner_texel[:, 0])
+    return A, b
+
+
+def face_homographies(view: View, A: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(F, 3, 3) exact homographies texel -> photo pixel, ``K [R A | R b + t]`` (pinhole views)."""
+    K, R, t = view.K, view.R, view.t
+    M = np.concatenate([R @ A, (b @ R.T + t)[:, :, None]], axis=2)  # (F, 3, 3)
+    return K @ M
+
+
+def rasterize_page(corner_texel: np.ndarray, face_ids: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+    """Face id of every texel of one page, -1 where none.
+
+    Conservative: a texel belongs to a face when its square overlaps the face's triangle, so the
+    texels around a chart's border that bilinear filtering reads are painted from the face's
+    own map (just past its edge) rather than left for the gutter fill. Where several faces cover
+    a texel, the one whose interior is deepest at the texel centre wins.
+
+    Args:
+        corner_texel: (Fp, 3, 2) texel coordinates of the page's faces.
+        face_ids: (Fp,) ids written into the map.
+        size: (width, height) of the page.
+    """
+    width, height = size
+    face_map = np.full(width * height, -1, dtype=np.int32)
+    depth = np.full(width * height, -np.inf, dtype=np.float32)
+    lo = np.floor(corner_texel.min(axis=1) - 1.0).astype(np.int64)
+    hi = np.ceil(corner_texel.max(axis=1) + 1.0).astype(np.int64)
+    lo = np.clip(lo, 0, [width, height])
+    hi = np.clip(hi, 0, [width, height])
+    nx, ny = np.maximum(hi[:, 0] - lo[:, 0], 0), np.maximum(hi[:, 1] - lo[:, 1], 0)
+    count = nx * ny
+    p = corner_texel
+    e = [p[:, 1] - p[:, 0], p[:, 2] - p[:, 1], p[:, 0] - p[:, 2]]
+    orient = np.sign(e[0][:, 0] * (-e[2][:, 1]) - e[0][:, 1] * (-e[2][:, 0]))
+    # Inward unit normals of the three edges, and the conservative margin of a unit square.
+    normals = []
+    for k in range(3):
+        n = np.stack([-e[k][:, 1], e[k][:, 0]], axis=1) * orient[:, None]
+        n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
+        normals.append(n)
+    margins = [0.5 * np.abs(n).sum(axis=1) for n in normals]
+    starts = np.concatenate([[0], np.cumsum(count)])
+    f0 = 0
+    while f0 < len(p):
+        f1 = int(np.searchsorted(starts, starts[f0] + RASTER_CHUNK, side="right")) - 1
+        f1 = max(f1, f0 + 1)
+        idx = np.arange(f0, f1)
+        cnt = count[idx]
+        face = np.repeat(idx, cnt)
+        local = np.arange(int(cnt.sum())) - np.repeat(starts[idx] - starts[f0], cnt)
+        ix = lo[face, 0] + local % np.maximum(nx[face], 1)
+        iy = lo[face, 1] + local // np.maximum(nx[face], 1)
+        cx, cy = ix + 0.5, iy + 0.5
+        inside = np.full(len(face), np.inf)
+        ok = np.ones(len(face), dtype=bool)
+        for k in range(3):
+            d = (cx - p[face, k, 0]) * normals[k][face, 0] + (cy - p[face, k, 1]) * normals[k][face, 1]
+            ok &= d >= -margins[k][face]
+            inside = np.minimum(inside, d)
+        lin = (iy * width + ix)[ok]
+        score = inside[ok].astype(np.float32)
+        fid = face_ids[face[ok]]
+        order = np.argsort(score, kind="stable")
+        lin, score, fid = lin[order], score[order], fid[order]
+        # Keep the deepest candidate per texel: the last after the ascending sort.
+        uniq, last = np.unique(lin[::-1], return_index=True)
+        pick = len(lin) - 1 - last
+        better = score[pick] > depth[uniq]
+        face_map[uniq[better]] = fid[pick][better]
+        depth[uniq[better]] = score[pick][better]
+        f0 = f1
+    return face_map.reshape(height, width)
+
+
+def _remap(image: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Bilinear samples (N, 3) float32 of image at OpenCV coordinates (pixel centres at integers)."""
+    n = len(x)
+    rows = -(-n // _REMAP_COLS)
+    mx = np.zeros(rows * _REMAP_COLS, dtype=np.float32)
+    my = np.zeros(rows * _REMAP_COLS, dtype=np.float32)
+    mx[:n], my[:n] = x, y
+    out = cv2.remap(image, mx.reshape(rows, _REMAP_COLS), my.reshape(rows, _REMAP_COLS),
+                    interpolation=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    return out.reshape(-1, image.shape[2])[:n].astype(np.float32)
+
+
+def build_pyramid(image: np.ndarray, min_side: int = 8) -> list[np.ndarray]:
+    """Gaussian pyramid, level 0 the photo; level L has pixel centres at (u - 0.5) / 2^L (OpenCV coords)."""
+    levels = [image]
+    while min(levels[-1].shape[:2]) >= 2 * min_side:
+        levels.append(cv2.pyrDown(levels[-1]))
+    return levels
+
+
+def sample_trilinear(pyramid: list[np.ndarray], uv: np.ndarray, footprint: np.ndarray) -> np.ndarray:
+    """Sample (N, 3) colours at COLMAP pixel coordinates uv (N, 2), footprint (N,) in photo pixels.
+
+    The level is log2(footprint): a texel covering 4 photo pixels across reads level 2, where
+    each pixel already averages about 4x4 photo pixels. Levels are blended linearly.
+    """
+    level = np.clip(np.log2(np.maximum(footprint, 1e-6)), 0.0, len(pyramid) - 1.0)
+    lo = np.floor(level).astype(np.int64)
+    frac = (level - lo).astype(np.float32)
+    out = np.zeros((len(uv), pyramid[0].shape[2]), dtype=np.float32)
+    for L in np.unique(lo).tolist():
+        sel = np.flatnonzero(lo == L)
+        x0 = (uv[sel, 0] - 0.5) / 2.0 ** L
+        y0 = (uv[sel, 1] - 0.5) / 2.0 ** L
+        c0 = _remap(pyramid[L], x0, y0)
+        if L + 1 < len(pyramid):
+            c1 = _remap(pyramid[L + 1], (uv[sel, 0] - 0.5) / 2.0 ** (L + 1), (uv[sel, 1] - 0.5) / 2.0 ** (L + 1))
+            w = frac[sel, None]
+            out[sel] = c0 * (1 - w) + c1 * w
+        else:
+            out[sel] = c0
+    return out
+
+
+def clamp_to_triangles(p: np.ndarray, tri: np.ndarray) -> np.ndarray:
+    """Move points p (N, 2) that lie outside their triangles tri (N, 3, 2) onto them.
+
+    Border texels of a chart (conservative rasterisation) then read the photo at the face's own
+    edge, not past it where the photo may show the background or another surface.
+    """
+    e1, e2 = tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
+    d = p - tri[:, 0]
+    det = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
+    det = np.where(np.abs(det) > 1e-12, det, 1e-12)
+    l1 = (d[:, 0] * e2[:, 1] - d[:, 1] * e2[:, 0]) / det
+    l2 = (e1[:, 0] * d[:, 1] - e1[:, 1] * d[:, 0]) / det
+    lam = np.clip(np.stack([1 - l1 - l2, l1, l2], axis=1), 0.0, None)
+    lam /= np.maximum(lam.sum(axis=1, keepdims=True), 1e-12)
+    return np.einsum("nk,nkd->nd", lam, tri)
+
+
+def texel_to_photo(view: View, A: np.ndarray, b: np.ndarray, face: np.ndarray, p: np.ndarray,
+                   H: np.ndarray | None = None, corners: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Photo coordinates and footprint of texel centres p (N, 2) of faces ``face`` (N,).
+
+    With ``corners`` (F, 3, 2), points outside their face are first clamped onto it.
+
+    Pinhole photos use the exact homography H (F, 3, 3); distorted photos map the texel's 3D
+    point through the camera model. The footprint is the longer of the two columns of the
+    map's Jacobian (photo pixels per texel), by finite differences for distorted photos.
+
+    Returns:
+        uv: (N, 2) COLMAP pixel coordinates; footprint: (N,) pixels.
+    """
+    if corners is not None:
+        p = clamp_to_triangles(p, corners[face])
+    if H is not None:
+        Hf = H[face]
+        m = np.einsum("nij,nj->ni", Hf[:, :, :2], p) + Hf[:, :, 2]
+        uv = m[:, :2] / m[:, 2:3]
+        # d(uv)/dp = (H[:2, :2] - uv H[2, :2]) / m_z
+        J = (Hf[:, :2, :2] - uv[:, :, None] * Hf[:, 2:3, :2]) / m[:, 2:3, None]
+        foot = np.maximum(np.linalg.norm(J[:, :, 0], axis=1), np.linalg.norm(J[:, :, 1], axis=1))
+        return uv, foot
+    Af, bf = A[face], b[face]
+    X = np.einsum("nij,nj->ni", Af, p) + bf
+    cam = world_to_cam(view, X)
+    uv, _ = cam_to_img(view.camera, cam)
+    dx = cam_to_img(view.camera, cam + Af[:, :, 0] @ view.R.T)[0] - uv
+    dy = cam_to_img(view.camera, cam + Af[:, :, 1] @ view.R.T)[0] - uv
+    foot = np.maximum(np.linalg.norm(dx, axis=1), np.linalg.norm(dy, axis=1))
+    return uv, np.nan_to_num(foot, nan=1.0)
+
+
+def read_photo(view: View) -> np.ndarray:
+    """The photo as (H, W, 3) uint8 RGB, raw pixel order (EXIF orientation ignored, as COLMAP does)."""
+    path = view.image_path
+    if path is None or not Path(path).is_file():
+        raise FrontexError(f"photo {view.name}: file {path} not found.")
+    image = cv2.imread(str(path), cv2.IMREAD_COLOR | cv2.IMREAD_IGNORE_ORIENTATION)
+    if image is None:
+        raise FrontexError(f"photo {view.name}: {path} could not be read as an image.")
+    if image.shape[1] != view.width or image.shape[0] != view.height:
+        raise FrontexError(f"photo {view.name}: {path} is {image.shape[1]}x{image.shape[0]} pixels but its camera "
+                           f"says {view.width}x{view.height}. Use the photos the cameras were computed from "
+                           "(for COLMAP's undistorted workspace: dense/0/images).")
+    return cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
+
+
+def fill_empty(page: np.ndarray, painted: np.ndarray, gutter: int) -> np.ndarray:
+    """Fill texels not painted: ``gutter`` rings outward by neighbour averages, the rest pull-push.
+
+    Args:
+        page: (H, W, 3) float32 colours (garbage where not painted).
+        painted: (H, W) bool.
+    """
+    colour = np.where(painted[:, :, None], page, 0).astype(np.float32)
+    weight = painted.astype(np.float32)
+    kernel = np.ones((3, 3), np.float32)
+    for _ in range(gutter):  # exact neighbour averages near the charts
+        s = cv2.filter2D(colour, -1, kernel, borderType=cv2.BORDER_CONSTANT)
+        w = cv2.filter2D(weight, -1, kernel, borderType=cv2.BORDER_CONSTANT)
+        grow = (weight == 0) & (w > 0)
+        colour[grow] = s[grow] / w[grow, None]
+        weight[grow] = 1.0
+    if (weight == 0).any():
+        colour = _pull_push(colour, weight)
+    return colour
+
+
+def _pull_push(colour: np.ndarray, weight: np.ndarray) -> np.ndarray:
+    """Fill zero-weight texels from coarser averages (pull-push), keep weighted ones as they are."""
+    if min(colour.shape[:2]) <= 1 or weight.min() > 0:
+        return colour
+    h, w = weight.shape
+    small_w = cv2.resize(weight, ((w + 1) // 2, (h + 1) // 2), interpolation=cv2.INTER_AREA)
+    small_c = cv2.resize(colour * weight[:, :, None], ((w + 1) // 2, (h + 1) // 2), interpolation=cv2.INTER_AREA)
+    small_c = np.where(small_w[:, :, None] > 0, small_c / np.maximum(small_w, 1e-12)[:, :, None], 0)
+    coarse = _pull_push(small_c.astype(np.float32), (small_w > 0).astype(np.float32))
+    up = cv2.resize(coarse, (w, h), interpolation=cv2.INTER_LINEAR)
+    return np.where(weight[:, :, None] > 0, colour, up).astype(np.float32)
+
+
+@dataclass
+class _PageTexels:
+    """Texels of one page, sorted by the photo that paints them."""
+
+    lin: np.ndarray  # (N,) int64 texel index y * W + x
+    face: np.ndarray  # (N,) int64
+    bounds: np.ndarray  # (n_views + 1,) start of each photo's run in lin
+    unseen: int
+
+
+def assign_views(face_map: np.ndarray, A, b, corner_texel: np.ndarray, candidates: ViewCandidates, views: list[View],
+                 depth_maps: list[DepthMap], depth_tolerance: float) -> tuple[_PageTexels, int]:
+    """Choose the photo of every texel of a page: its face's best photo that sees the texel."""
+    height, width = face_map.shape
+    lin_all = np.flatnonzero(face_map.ravel() >= 0)
+    face_all = face_map.ravel()[lin_all].astype(np.int64)
+    view_of = np.full(len(lin_all), -1, dtype=np.int32)
+    fallback = 0
+    for c0 in range(0, len(lin_all), SAMPLE_CHUNK):
+        lin = lin_all[c0:c0 + SAMPLE_CHUNK]
+        face = face_all[c0:c0 + SAMPLE_CHUNK]
+        p = np.stack([lin % width + 0.5, lin // width + 0.5], axis=1).astype(np.float64)
+        p = clamp_to_triangles(p, corner_texel[face])
+        X = np.einsum("nij,nj->ni", A[face], p) + b[face]
+        chosen = np.full(len(lin), -1, dtype=np.int32)
+        for k in range(candidates.view.shape[1]):
+            cand = candidates.view[face, k]
+            todo = np.flatnonzero((chosen < 0) & (cand >= 0))
+            if len(todo) == 0:
+                break
+            for v in np.unique(cand[todo]).tolist():
+                sel = todo[cand[todo] == v]
+                vis, _ = points_visible(views[v], depth_maps[v], X[sel], depth_tolerance)
+                chosen[sel[vis]] = v
+                if k > 0:
+                    fallback += int(vis.sum())
+        view_of[c0:c0 + SAMPLE_CHUNK] = chosen
+    order = np.argsort(view_of, kind="stable")
+    view_sorted = view_of[order]
+    bounds = np.searchsorted(view_sorted, np.arange(-1, len(views) + 1))
+    unseen = int(bounds[1] - bounds[0])
+    keep = order[bounds[1]:]
+    bounds = bounds[1:] - bounds[1]
+    return _PageTexels(lin=lin_all[keep], face=face_all[keep], bounds=bounds, unseen=unseen), fallback
+
+
+def bake(vertices: np.ndarray, faces: np.ndarray, atlas: Atlas, candidates: ViewCandidates,
+         views: list[View], depth_maps: list[DepthMap], *, gutter: int = 4,
+         depth_tolerance: float = 0.01, strict: bool = False) -> BakeResult:
+    """Paint all pages (see module docstring).
+
+    Args:
+        vertices: (V, 3) scene frame; faces: (F, 3) the atlas's faces (same order as candidates).
+    """
+    A, b = face_affine_maps(vertices, faces, atlas.corner_texel)
+    pages_texels = []
+    face_maps = []
+    result = BakeResult(pages=[], texels_per_view=np.zeros(len(views), dtype=np.int64))
+    for page_index, size in enumerate(atlas.page_sizes):
+        on_page = np.flatnonzero(atlas.face_page == page_index)
+        face_map = rasterize_page(atlas.corner_texel[on_page], on_page.astype(np.int32), size)
+        texels, fallback = assign_views(face_map, A, b, atlas.corner_texel, candidates, views, depth_maps, depth_tolerance)
+        pages_texels.append(texels)
+        face_maps.append(face_map >= 0)
+        result.texels_unseen += texels.unseen
+        result.texels_fallback += fallback
+        log.info("page %d/%d: %dx%d texels, %d on charts, %d seen by no photo",
+                 page_index + 1, len(atlas.page_sizes), size[0], size[1], int((face_map >= 0).sum()), texels.unseen)
+    colours = [np.zeros((h, w, 3), dtype=np.float32) for (w, h) in atlas.page_sizes]
+    painted = [np.zeros((h, w), dtype=bool) for (w, h) in atlas.page_sizes]
+    for v, view in enumerate(views):
+        n_texels = sum(int(t.bounds[v + 1] - t.bounds[v]) for t in pages_texels)
+        if n_texels == 0:
+            continue
+        try:
+            photo = read_photo(view)
+        except FrontexError as exc:
+            if strict:
+                raise
+            log.warning("skipping %s", exc)
+            result.skipped_photos.append(view.name)
+            continue
+        log.info("photo %d/%d %s: painting %d texels", v + 1, len(views), view.name, n_texels)
+        pyramid = build_pyramid(photo)
+        H = face_homographies(view, A, b) if view.is_pinhole else None
+        for page_index, texels in enumerate(pages_texels):
+            width = atlas.page_sizes[page_index][0]
+            run = slice(texels.bounds[v], texels.bounds[v + 1])
+            for c0 in range(run.start, run.stop, SAMPLE_CHUNK):
+                c1 = min(c0 + SAMPLE_CHUNK, run.stop)
+                lin, face = texels.lin[c0:c1], texels.face[c0:c1]
+                p = np.stack([lin % width + 0.5, lin // width + 0.5], axis=1).astype(np.float64)
+                uv, foot = texel_to_photo(view, A, b, face, p, H, atlas.corner_texel)
+                rgb = sample_trilinear(pyramid, uv, foot)
+                flat_c = colours[page_index].reshape(-1, 3)
+                flat_c[lin] = rgb
+                painted[page_index].reshape(-1)[lin] = True
+        result.texels_per_view[v] = n_texels
+        result.texels_painted += n_texels
+        del photo, pyramid
+    for page_index in range(len(atlas.page_sizes)):
+        filled = fill_empty(colours[page_index], painted[page_index], gutter)
+        result.pages.append(np.clip(np.rint(filled), 0, 255).astype(np.uint8))
+    return result

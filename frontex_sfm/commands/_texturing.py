@@ -1,0 +1,31 @@
+"""What the texturing commands share: option flags, running the pipeline, the summary."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from ..config.cli_flags import add_model_flags, model_from_flags
+from ..config.options import ExportOptions, TextureOptions
+from ..progress import log
+
+
+def add_texturing_flags(parser: argparse.ArgumentParser) -> None:
+    add_model_flags(parser, TextureOptions, "texturing options")
+    add_model_flags(parser, ExportOptions, "export options")
+    parser.add_argument("--name", default="model", help="base name of the written files (default: model)")
+
+
+def run_texturing(scene, args: argparse.Namespace, output_dir: Path) -> int:
+    """Texture ``scene`` with the options of ``args``, write the files and print the summary."""
+    from ..pipeline import summary_lines, texture, write_outputs
+
+    texture_options = model_from_flags(args, TextureOptions)
+    export_options = model_from_flags(args, ExportOptions)
+    mesh = texture(scene, texture_options)
+    written = write_outputs(mesh, output_dir, export_options, basename=args.name)
+    for line in summary_lines(mesh.report):
+        log.info(line)
+    models = [str(p) for p in written if p.suffix in (".glb", ".wrl", ".obj")]
+    log.info("wrote %s (report: %s)", ", ".join(models), output_dir / "report.json")
+    return 0

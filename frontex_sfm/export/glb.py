@@ -1,0 +1,165 @@
+"""glTF 2.0 binary (.glb) writer: one primitive, material, texture and embedded image per atlas page.
+
+Layout: a single node carries the mesh; every page is a primitive with its own POSITION,
+TEXCOORD_0 and indices accessors over only the vertices its faces use (in input order), so each
+primitive stands alone. All data live in one buffer (the GLB BIN chunk), every bufferView starts
+on a 4-byte boundary. Images are embedded as bufferViews with a mimeType.
+
+Precision: glTF positions are float32. To keep georeferenced coordinates (say 5e6 m) usable the
+node's ``translation`` holds the bounding-box centre of the model in float64 and the POSITION
+accessor stores float32 offsets from it, so the error is about 6e-8 x the model's extent instead
+of 6e-8 x its distance from the origin. Readers that apply node transforms (all viewers, trimesh)
+get the input coordinates back.
+
+Frames: by default vertices are written in the scene's frame and units. With ``y_up`` the scene's
++Z becomes glTF's +Y by a -90 degree rotation about X, (x, y, z) -> (x, z, -y), baked into the
+positions (exact in floating point: a permutation and a sign).
+"""
+
+from __future__ import annotations
+
+import json
+import struct
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import FrontexError
+from ..progress import log
+from ..textured_mesh import TexturedMesh
+from ._common import check_mesh
+from ._files import write_atomic
+from .images import encode_page
+
+_ARRAY_BUFFER = 34962
+_ELEMENT_ARRAY_BUFFER = 34963
+_FLOAT = 5126
+_UNSIGNED_SHORT = 5123
+_UNSIGNED_INT = 5125
+_LINEAR = 9729
+_LINEAR_MIPMAP_LINEAR = 9987
+_CLAMP_TO_EDGE = 33071
+_TRIANGLES = 4
+_JSON_CHUNK = 0x4E4F534A
+_BIN_CHUNK = 0x004E4942
+UNLIT = "KHR_materials_unlit"
+
+
+def z_up_to_y_up(vertices: np.ndarray) -> np.ndarray:
+    """Rotate (V, 3) points -90 degrees about X: (x, y, z) -> (x, z, -y); scene +Z becomes +Y."""
+    v = np.asarray(vertices, dtype=np.float64)
+    return np.stack([v[:, 0], v[:, 2], -v[:, 1]], axis=1)
+
+
+class _Buffer:
+    """The BIN chunk under construction: a list of 4-byte aligned byte strings."""
+
+    def __init__(self) -> None:
+        self.parts: list[bytes] = []
+        self.length = 0
+        self.views: list[dict] = []
+
+    def add_view(self, data: bytes, target: int | None = None) -> int:
+        view = {"buffer": 0, "byteOffset": self.length, "byteLength": len(data)}
+        if target is not None:
+            view["target"] = target
+        self.parts.append(data)
+        self.length += len(data)
+        pad = (-len(data)) % 4
+        if pad:
+            self.parts.append(b"\x00" * pad)
+            self.length += pad
+        self.views.append(view)
+        return len(self.views) - 1
+
+
+def write_glb(mesh: TexturedMesh, path: Path, *, image_format: str = "png", jpeg_quality: int = 90,
+              y_up: bool = False, unlit: bool = True) -> list[Path]:
+    """Write ``mesh`` as a .glb at ``path`` (textures embedded); returns ``[path]``.
+
+    Args:
+        mesh: the textured model; vertices in the scene frame and units.
+        path: output file, conventionally ``*.glb``.
+        image_format: "png" (lossless) or "jpeg" for the embedded page images.
+        jpeg_quality: 1-100, with JPEG.
+        y_up: rotate so the scene's +Z is glTF +Y (see module docstring); otherwise as is.
+        unlit: material KHR_materials_unlit (photo textures already contain the lighting).
+    """
+    path = Path(path)
+    m = check_mesh(mesh)
+    vertices = z_up_to_y_up(m.vertices) if y_up else m.vertices
+    centre = 0.5 * (vertices.min(axis=0) + vertices.max(axis=0))  # float64
+    offsets = (vertices - centre).astype(np.float32)
+    uvs = m.uvs.astype(np.float32)
+
+    buf = _Buffer()
+    accessors: list[dict] = []
+    primitives, materials, textures, images = [], [], [], []
+    for page, face_ids in enumerate(m.page_faces()):
+        if len(face_ids) == 0:
+            continue  # an empty page would only be an unused image
+        page_faces = m.faces[face_ids]
+        used, local = np.unique(page_faces, return_inverse=True)
+        local = local.reshape(-1, 3)
+        pos = np.ascontiguousarray(offsets[used])
+        # 65535 is the primitive-restart value, not allowed as an index in glTF
+        index_dtype, index_type = ((np.uint16, _UNSIGNED_SHORT) if len(used) <= 65535
+                                   else (np.uint32, _UNSIGNED_INT))
+        pos_view = buf.add_view(pos.tobytes(), _ARRAY_BUFFER)
+        accessors.append({"bufferView": pos_view, "componentType": _FLOAT, "count": len(used),
+                          "type": "VEC3", "min": [float(x) for x in pos.min(axis=0)],
+                          "max": [float(x) for x in pos.max(axis=0)]})
+        uv_view = buf.add_view(np.ascontiguousarray(uvs[used]).tobytes(), _ARRAY_BUFFER)
+        accessors.append({"bufferView": uv_view, "componentType": _FLOAT, "count": len(used),
+                          "type": "VEC2"})
+        idx_view = buf.add_view(local.astype(index_dtype).tobytes(), _ELEMENT_ARRAY_BUFFER)
+        accessors.append({"bufferView": idx_view, "componentType": index_type,
+                          "count": int(local.size), "type": "SCALAR"})
+        encoded = encode_page(m.pages[page], image_format, jpeg_quality)
+        img_view = buf.add_view(encoded.data)
+        images.append({"name": f"page{page}", "bufferView": img_view, "mimeType": encoded.mime_type})
+        textures.append({"sampler": 0, "source": len(images) - 1})
+        material = {"name": f"page{page}",
+                    "pbrMetallicRoughness": {"baseColorTexture": {"index": len(textures) - 1},
+                                             "metallicFactor": 0.0, "roughnessFactor": 1.0},
+                    # open photogrammetry surfaces (facades) must show from behind too
+                    "doubleSided": True}
+        if unlit:
+            material["extensions"] = {UNLIT: {}}
+        materials.append(material)
+        primitives.append({"attributes": {"POSITION": len(accessors) - 3, "TEXCOORD_0": len(accessors) - 2},
+                           "indices": len(accessors) - 1, "material": len(materials) - 1,
+                           "mode": _TRIANGLES})
+
+    node = {"name": path.stem, "mesh": 0}
+    if np.any(centre != 0.0):
+        node["translation"] = [float(x) for x in centre]
+    gltf: dict = {"asset": {"version": "2.0", "generator": "frontex_sfm"}}
+    if unlit:
+        gltf["extensionsUsed"] = [UNLIT]
+    gltf.update({
+        "scene": 0,
+        "scenes": [{"nodes": [0]}],
+        "nodes": [node],
+        "meshes": [{"name": path.stem, "primitives": primitives}],
+        "materials": materials,
+        "textures": textures,
+        "images": images,
+        "samplers": [{"magFilter": _LINEAR, "minFilter": _LINEAR_MIPMAP_LINEAR,
+                      "wrapS": _CLAMP_TO_EDGE, "wrapT": _CLAMP_TO_EDGE}],
+        "accessors": accessors,
+        "bufferViews": buf.views,
+        "buffers": [{"byteLength": buf.length}],
+    })
+    json_bytes = json.dumps(gltf, separators=(",", ":"), allow_nan=False).encode("utf-8")
+    json_bytes += b" " * ((-len(json_bytes)) % 4)  # JSON chunk is padded with spaces
+    total = 12 + 8 + len(json_bytes) + 8 + buf.length
+    if total >= 2**32:
+        raise FrontexError(f"{path}: the model needs {total} bytes but GLB files are limited to "
+                           "4 GiB. Use JPEG pages, smaller pages, or the OBJ/WRL formats.")
+    head = struct.pack("<4sII", b"glTF", 2, total)
+    head += struct.pack("<II", len(json_bytes), _JSON_CHUNK) + json_bytes
+    head += struct.pack("<II", buf.length, _BIN_CHUNK)
+    write_atomic(path, [head, *buf.parts])
+    log.debug("wrote %s (%d bytes, %d primitives)", path, total, len(primitives))
+    return [path]

@@ -1,0 +1,84 @@
+"""Atlas page encoding (PNG or JPEG) with OpenCV; same pixels and options give the same bytes."""
+
+from __future__ import annotations
+
+import hashlib
+from collections import OrderedDict
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from ..errors import FrontexError
+
+# zlib level 3: on noisy photo atlases higher levels barely shrink the file but cost time
+# (an 8192 x 8192 page is ~200 MB of pixels).
+PNG_COMPRESSION = 3
+
+# Writing GLB, WRL and OBJ of one model encodes the same pages three times; an 8192^2 PNG takes
+# ~10 s. Encoded pages are kept, keyed by a digest of the pixels and the options, up to this
+# many bytes (least recently used dropped first).
+_CACHE_BYTES = 1 << 30
+_cache: "OrderedDict[tuple, EncodedImage]" = OrderedDict()
+
+
+@dataclass(frozen=True)
+class EncodedImage:
+    """An encoded page: ``data`` bytes, ``mime_type`` (image/png or image/jpeg), file ``extension``."""
+
+    data: bytes
+    mime_type: str
+    extension: str
+
+
+def image_extension(image_format: str) -> str:
+    """File extension (no dot) of ``image_format`` ("png" or "jpeg"/"jpg")."""
+    return _format(image_format)[1]
+
+
+def _format(image_format: str) -> tuple[str, str]:
+    fmt = str(image_format).lower()
+    if fmt == "png":
+        return "image/png", "png"
+    if fmt in ("jpeg", "jpg"):
+        return "image/jpeg", "jpg"
+    raise FrontexError(f"image_format {image_format!r} is not supported. Use 'png' or 'jpeg'.")
+
+
+def encode_page(rgb: np.ndarray, image_format: str = "png", jpeg_quality: int = 90) -> EncodedImage:
+    """Encode an (H, W, 3) uint8 RGB page as PNG (lossless) or baseline JPEG of ``jpeg_quality`` (1-100).
+
+    The bytes carry no timestamp or other metadata, so they depend only on the pixels and options.
+    """
+    mime, ext = _format(image_format)
+    page = np.asarray(rgb)
+    if page.dtype != np.uint8 or page.ndim != 3 or page.shape[2] != 3 or page.shape[0] < 1 or page.shape[1] < 1:
+        raise ValueError(f"an atlas page must be (H, W, 3) uint8 RGB, got {page.shape} {page.dtype}")
+    page = np.ascontiguousarray(page)
+    key = (hashlib.blake2b(page.data, digest_size=20).hexdigest(), page.shape, mime,
+           int(jpeg_quality) if mime == "image/jpeg" else None)
+    if key in _cache:
+        _cache.move_to_end(key)
+        return _cache[key]
+    encoded = _encode(page, mime, ext, jpeg_quality)
+    _cache[key] = encoded
+    while sum(len(e.data) for e in _cache.values()) > _CACHE_BYTES and len(_cache) > 1:
+        _cache.popitem(last=False)
+    return encoded
+
+
+def _encode(page: np.ndarray, mime: str, ext: str, jpeg_quality: int) -> EncodedImage:
+    bgr = np.ascontiguousarray(page[:, :, ::-1])  # OpenCV encodes BGR
+    if mime == "image/png":
+        params = [cv2.IMWRITE_PNG_COMPRESSION, PNG_COMPRESSION]
+        ok, buf = cv2.imencode(".png", bgr, params)
+    else:
+        quality = int(jpeg_quality)
+        if not 1 <= quality <= 100:
+            raise FrontexError(f"jpeg_quality {jpeg_quality} is out of range. Use 1 to 100.")
+        params = [cv2.IMWRITE_JPEG_QUALITY, quality, cv2.IMWRITE_JPEG_OPTIMIZE, 0,
+                  cv2.IMWRITE_JPEG_PROGRESSIVE, 0]
+        ok, buf = cv2.imencode(".jpg", bgr, params)
+    if not ok:
+        raise RuntimeError(f"OpenCV could not encode a {page.shape[1]}x{page.shape[0]} page as {ext}")
+    return EncodedImage(data=buf.tobytes(), mime_type=mime, extension=ext)

@@ -1,0 +1,268 @@
+"""The one texturing pipeline that the CLI, the batch runner and the Python API all call.
+
+cameras -> (check against control points) -> visibility -> view selection -> atlas -> baking -> export
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .atlas import auto_texel_size, build_atlas
+from .baking import bake
+from .cameras.view import View
+from .config.options import ExportOptions, TextureOptions
+from .errors import FrontexError, InputFileError
+from .mesh.clean import check_mesh, face_areas_normals
+from .progress import StageTimer, log
+from .textured_mesh import TexturedMesh
+from .view_selection import select_views
+from .visibility import RayCaster, render_depth
+
+MIN_SEEN_FRACTION = 0.05  # below this share of faces seen, the mesh is probably in another frame
+
+
+@dataclass
+class Scene:
+    """What texturing needs: photos with cameras and a mesh in the same frame.
+
+    Attributes:
+        views: photos with their cameras (cam_from_world maps the mesh's frame to each camera).
+        vertices: (V, 3) float64 mesh vertices, scene frame and units.
+        faces: (F, 3) int64 triangles.
+        mesh_path: where the mesh came from (for messages and reports).
+        notes: what the loaders found or decided, for the report.
+    """
+
+    views: list[View]
+    vertices: np.ndarray
+    faces: np.ndarray
+    mesh_path: Path | None = None
+    notes: dict = field(default_factory=dict)
+
+
+def _check_photos(views: list[View], images_dir: Path | None, strict: bool, source: str) -> list[View]:
+    """Keep the views whose photo file exists; warn about (or, strict, refuse) the others."""
+    present = [v for v in views if v.image_path is not None and Path(v.image_path).is_file()]
+    missing = [v for v in views if v not in present]
+    if not present:
+        example = views[0].name if views else "?"
+        raise FrontexError(
+            f"{source}: none of the {len(views)} photo names of the camera model (e.g. '{example}') "
+            f"matches a file in {images_dir}. Give the folder the photos were reconstructed from "
+            "with --images (COLMAP image names are relative to it and may contain sub-folders).")
+    if missing:
+        names = ", ".join(v.name for v in missing[:5]) + (" ..." if len(missing) > 5 else "")
+        if strict:
+            raise FrontexError(f"{len(missing)} photo(s) of {source} are missing in {images_dir}: {names}. "
+                               "Add them, or drop --strict to skip them.")
+        log.warning("skipping %d photo(s) missing in %s: %s", len(missing), images_dir, names)
+    return present
+
+
+def load_scene(*, mesh: str | Path, colmap: str | Path | None = None, images: str | Path | None = None,
+               cameras: str | Path | None = None, views: list[View] | None = None,
+               strict: bool = False) -> Scene:
+    """Load cameras and mesh.
+
+    Args:
+        mesh: PLY, OBJ, OFF, STL, GLB/glTF or VRML97 .wrl file.
+        colmap: a COLMAP sparse model folder (binary or text).
+        images: the photos folder (COLMAP image names are relative to it). For ``cameras``
+            it defaults to the image paths that ``frontex calibrate`` recorded.
+        cameras: the output folder of ``frontex calibrate`` (a COLMAP model + calibration.json).
+        views: already built views (Python API), instead of colmap/cameras.
+        strict: fail on a missing photo instead of skipping it.
+    """
+    from .cameras.colmap_source import load_colmap_views
+    from .mesh.load import load_mesh
+
+    if views is None:
+        if (colmap is None) == (cameras is None):
+            raise FrontexError("give exactly one camera source: --colmap SPARSE_MODEL or "
+                               "--cameras CALIBRATE_OUTPUT.")
+        source = Path(colmap if colmap is not None else cameras)
+        if cameras is not None and images is None:
+            views = _calibrate_output_views(source)
+        else:
+            if images is None:
+                raise FrontexError(f"{source}: give the photos folder with --images.")
+            if not Path(images).is_dir():
+                raise InputFileError(images, "is not a folder.", "Give the folder that holds the photos.")
+            views = load_colmap_views(source, images)
+        views = _check_photos(views, Path(images) if images else None, strict, str(source))
+    vertices, faces = load_mesh(mesh)
+    return Scene(views=list(views), vertices=vertices, faces=faces, mesh_path=Path(mesh))
+
+
+def _calibrate_output_views(folder: Path) -> list[View]:
+    """Views of a ``frontex calibrate`` output folder, with the photo paths it recorded."""
+    from .cameras.colmap_source import load_colmap_views
+
+    views = load_colmap_views(folder, None)
+    report = folder / "calibration.json"
+    paths = {}
+    if report.is_file():
+        data = json.loads(report.read_text())
+        for photo in data.get("photos", []):
+            if photo.get("image_path"):
+                paths[photo.get("name")] = Path(photo["image_path"])
+    for v in views:
+        v.image_path = paths.get(v.name)
+    if not any(p is not None for p in paths.values()):
+        raise FrontexError(f"{folder}: calibrate output records no photo files; give the photos folder with --images.")
+    return views
+
+
+def texture(scene: Scene, options: TextureOptions | None = None, **overrides) -> TexturedMesh:
+    """Texture the scene's mesh from its photos.
+
+    Args:
+        scene: from :func:`load_scene` (or built by hand).
+        options: TextureOptions; keyword overrides update it (``texel_size=0.01``).
+
+    Returns:
+        TexturedMesh whose ``report`` holds the figures of the run (faces, charts, pages, texel
+        size, unseen faces and texels, seconds per stage, chosen photo per face).
+    """
+    options = (options or TextureOptions()).model_copy(update=overrides)
+    options = TextureOptions.model_validate(options.model_dump())
+    timer = StageTimer()
+    start = time.perf_counter()
+    views = scene.views
+    if not views:
+        raise FrontexError("no photos to texture from.")
+    vertices = np.asarray(scene.vertices, dtype=np.float64)
+    with timer.stage("mesh check"):
+        mesh_check = check_mesh(vertices, scene.faces, str(scene.mesh_path or "mesh"))
+        kept = np.flatnonzero(mesh_check.keep)
+        faces = np.asarray(scene.faces, dtype=np.int64)[kept]
+        areas, normals = face_areas_normals(vertices, faces)
+        summary = mesh_check.summary()
+        dropped = summary["nan_faces"] + summary["degenerate_faces"] + summary["duplicate_faces"]
+        if dropped:
+            log.warning("mesh: %d faces not textured (%d with NaN vertices, %d of zero area, %d duplicates)",
+                        dropped, summary["nan_faces"], summary["degenerate_faces"], summary["duplicate_faces"])
+        if summary["non_manifold_edges"]:
+            log.warning("mesh: %d non-manifold edges (textured anyway)", summary["non_manifold_edges"])
+    with timer.stage("visibility"):
+        caster = RayCaster(vertices, faces)
+        depth_maps = []
+        for i, view in enumerate(views):
+            depth_maps.append(render_depth(caster, view, options.visibility_resolution))
+            log.info("  depth map %d/%d: %s", i + 1, len(views), view.name)
+    with timer.stage("view selection"):
+        candidates = select_views(views, depth_maps, vertices, faces, normals, areas,
+                                  score=options.score, min_angle_cos=options.min_angle_cos,
+                                  depth_tolerance=options.depth_tolerance)
+        seen = candidates.best >= 0
+        if seen.mean() < MIN_SEEN_FRACTION:
+            msg = (f"only {int(seen.sum())} of {len(faces)} faces are seen by any photo: the mesh and the "
+                   "cameras are probably in different frames. Align them with control points "
+                   "(frontex check --colmap SPARSE --control FILE --write-aligned OUT).")
+            if not seen.any():
+                raise FrontexError(msg)
+            log.warning(msg)
+    with timer.stage("atlas"):
+        if options.texel_size == "auto":
+            texel_size = auto_texel_size(areas, candidates.pixels_per_unit[:, 0],
+                                         options.max_page_size, options.max_pages)
+        else:
+            texel_size = float(options.texel_size)
+        atlas = build_atlas(vertices, faces, normals, areas, candidates.best, texel_size=texel_size,
+                            max_page_size=options.max_page_size, gutter=options.gutter,
+                            strategy=options.chart_strategy, xatlas_max_faces=options.xatlas_max_faces)
+        log.info("atlas: %d charts on %d page(s) of %dx%d, %.4g units per texel (%s)", atlas.num_charts,
+                 len(atlas.page_sizes), *atlas.page_sizes[0], texel_size, atlas.strategy)
+    with timer.stage("baking"):
+        baked = bake(vertices, faces, atlas, candidates, views, depth_maps, gutter=options.gutter,
+                     depth_tolerance=options.depth_tolerance, strict=options.strict)
+    total = time.perf_counter() - start
+    report = {
+        "faces": int(len(scene.faces)),
+        "faces_textured": int(len(faces)),
+        "mesh": summary,
+        "photos": [v.name for v in views],
+        "photos_skipped": baked.skipped_photos,
+        "charts": atlas.num_charts,
+        "chart_strategy": atlas.strategy,
+        "pages": len(atlas.page_sizes),
+        "page_size": list(atlas.page_sizes[0]),
+        "texel_size": texel_size,
+        "faces_unseen": int((~seen).sum()),
+        "texels_painted": baked.texels_painted,
+        "texels_unseen": baked.texels_unseen,
+        "texels_fallback": baked.texels_fallback,
+        "texels_per_photo": {v.name: int(n) for v, n in zip(views, baked.texels_per_view)},
+        "seconds": {k: round(s, 3) for k, s in timer.seconds.items()} | {"total": round(total, 3)},
+        "view_per_face": _view_per_face(len(scene.faces), kept, candidates.best),
+    }
+    if report["faces_unseen"]:
+        log.warning("%d face(s) are seen by no photo; their texels are filled from their neighbours",
+                    report["faces_unseen"])
+    full_face_page = atlas.face_page
+    return TexturedMesh(
+        vertices=vertices[atlas.vertex_source],
+        faces=atlas.atlas_faces,
+        uvs=atlas.vertex_uvs(),
+        face_page=full_face_page,
+        pages=baked.pages,
+        source_vertex=atlas.vertex_source,
+        report=report,
+    )
+
+
+def _view_per_face(n_faces: int, kept: np.ndarray, best: np.ndarray) -> list[int]:
+    """Chosen photo index per input face, -1 for faces no photo sees or not textured."""
+    out = np.full(n_faces, -1, dtype=np.int64)
+    out[kept] = best
+    return out.tolist()
+
+
+def summary_lines(report: dict) -> list[str]:
+    """The end-of-run summary as lines of text."""
+    s = report["seconds"]
+    stages = ", ".join(f"{k} {v:.2f} s" for k, v in s.items() if k != "total")
+    return [
+        f"faces: {report['faces']} ({report['faces_textured']} textured, {report['faces_unseen']} seen by no photo)",
+        f"atlas: {report['charts']} charts ({report['chart_strategy']}), {report['pages']} page(s) of "
+        f"{report['page_size'][0]}x{report['page_size'][1]}, texel size {report['texel_size']:.4g} units",
+        f"texels: {report['texels_painted']} painted, {report['texels_unseen']} seen by no photo (filled), "
+        f"{report['texels_fallback']} from a second-best photo where the best was hidden",
+        f"time: {s['total']:.2f} s ({stages})",
+    ]
+
+
+def write_outputs(mesh: TexturedMesh, output_dir: str | Path, export: ExportOptions | None = None,
+                  basename: str = "model") -> list[Path]:
+    """Write the model in every requested format plus report.json into output_dir."""
+    export = export or ExportOptions()
+    output_dir = Path(output_dir)
+    output_dir.mkdir(parents=True, exist_ok=True)
+    written: list[Path] = []
+    for fmt in export.formats:
+        written += mesh.save(output_dir / f"{basename}.{fmt}", image_format=export.image_format,
+                             jpeg_quality=export.jpeg_quality, y_up=export.y_up, unlit=export.unlit)
+    report_path = output_dir / "report.json"
+    write_json_atomic(report_path, mesh.report)
+    written.append(report_path)
+    return written
+
+
+def write_json_atomic(path: Path, data) -> None:
+    """Write JSON through a temporary file in the same folder, then rename (no half-written file)."""
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w") as fh:
+            json.dump(data, fh, indent=1, sort_keys=False)
+            fh.write("\n")
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise

@@ -1,0 +1,145 @@
+"""View selection: a score per face and photo, and the best photos of every face.
+
+Score of photo v for face f (``score`` option; each builds on the previous):
+
+* ``area``: the face's area in the photo, in pixels (its texel resolution), times the fraction
+  of the face's sample points the photo sees (visibility.py). A face seen obliquely, far away or
+  half hidden scores low.
+* ``area_angle``: times ``cos(angle)`` between the face normal and the direction to the camera:
+  foreshortening costs resolution across the tilt, which area alone undercounts.
+* ``area_angle_border`` (default): times ``min(1, d / margin)``, d the distance of the face's
+  centroid from the image border, margin 5 % of the photo's short side: lens distortion and
+  vignetting are worst there.
+
+Photos seeing a face at more than ``acos(min_angle_cos)`` from its normal, or from behind, score 0.
+The K best photos of each face are kept (``ViewCandidates``), best first: the baking stage falls back
+to the next one per texel where the best photo does not see a texel, and a seam-aware labelling
+(graph cut) can choose among them later without a rewrite.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .cameras.view import View, project_points
+from .progress import log
+from .visibility import DepthMap, points_visible
+
+# Barycentric weights of the sample points of a face: centroid and halfway to each vertex.
+FACE_SAMPLES = np.array([[1 / 3, 1 / 3, 1 / 3], [2 / 3, 1 / 6, 1 / 6], [1 / 6, 2 / 3, 1 / 6], [1 / 6, 1 / 6, 2 / 3]])
+
+
+@dataclass
+class ViewCandidates:
+    """The K best photos of every face, best first.
+
+    Attributes:
+        view: (F, K) int32 index into the list of views, -1 where no (further) photo sees the face.
+        score: (F, K) float32 score (see module docstring).
+        pixels_per_unit: (F, K) float32 photo pixels per scene unit on the face (sqrt of the
+            face's pixel area over its 3D area): the resolution that photo offers.
+    """
+
+    view: np.ndarray
+    score: np.ndarray
+    pixels_per_unit: np.ndarray
+
+    @property
+    def best(self) -> np.ndarray:
+        """(F,) best photo of every face, -1 for faces no photo sees."""
+        return self.view[:, 0]
+
+
+def score_faces(
+    view: View,
+    depth_map: DepthMap,
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    normals: np.ndarray,
+    areas: np.ndarray,
+    score: str = "area_angle_border",
+    min_angle_cos: float = 0.1,
+    depth_tolerance: float = 0.01,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Score every face for one photo.
+
+    Args:
+        vertices: (V, 3) scene frame; faces: (F, 3); normals: (F, 3) unit; areas: (F,) units^2.
+
+    Returns:
+        score: (F,) float32, 0 where the photo cannot paint the face.
+        pixels_per_unit: (F,) float32.
+    """
+    n_faces = len(faces)
+    out_score = np.zeros(n_faces, dtype=np.float32)
+    out_ppu = np.zeros(n_faces, dtype=np.float32)
+    tri = vertices[faces]
+    centroid = tri.mean(axis=1)
+    to_cam = view.center - centroid
+    dist = np.linalg.norm(to_cam, axis=1)
+    cos = np.einsum("ij,ij->i", normals, to_cam) / np.maximum(dist, 1e-300)
+    # Cheap culling first: facing the camera and centroid in front of it.
+    z_centroid = centroid @ view.R[2] + view.t[2]
+    cand = np.flatnonzero((cos > min_angle_cos) & (z_centroid > 0))
+    if len(cand) == 0:
+        return out_score, out_ppu
+    t = tri[cand]
+    uv_c, front_c = project_points(view, centroid[cand])
+    with np.errstate(invalid="ignore"):
+        inside_c = (front_c & (uv_c[:, 0] >= 0) & (uv_c[:, 0] < view.width)
+                    & (uv_c[:, 1] >= 0) & (uv_c[:, 1] < view.height))
+    samples = np.einsum("sk,fkd->fsd", FACE_SAMPLES, t).reshape(-1, 3)
+    visible, _ = points_visible(view, depth_map, samples, depth_tolerance)
+    seen_fraction = visible.reshape(len(cand), len(FACE_SAMPLES)).mean(axis=1)
+    uv_v, front_v = project_points(view, t.reshape(-1, 3))
+    uv_v = uv_v.reshape(-1, 3, 2)
+    e1 = uv_v[:, 1] - uv_v[:, 0]
+    e2 = uv_v[:, 2] - uv_v[:, 0]
+    area_px = 0.5 * np.abs(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0])
+    area_px = np.where(front_v.reshape(-1, 3).all(axis=1) & np.isfinite(area_px), area_px, 0.0)
+    s = area_px * seen_fraction
+    if score in ("area_angle", "area_angle_border"):
+        s = s * cos[cand]
+    if score == "area_angle_border":
+        margin = 0.05 * min(view.width, view.height)
+        d_border = np.minimum.reduce([uv_c[:, 0], view.width - uv_c[:, 0], uv_c[:, 1], view.height - uv_c[:, 1]])
+        s = s * np.clip(np.nan_to_num(d_border) / margin, 0.0, 1.0)
+    s = np.where(inside_c | (seen_fraction > 0), s, 0.0)
+    out_score[cand] = s
+    out_ppu[cand] = np.sqrt(area_px / np.maximum(areas[cand], 1e-300))
+    return out_score, out_ppu
+
+
+def select_views(
+    views: list[View],
+    depth_maps: list[DepthMap],
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    normals: np.ndarray,
+    areas: np.ndarray,
+    *,
+    k: int = 4,
+    score: str = "area_angle_border",
+    min_angle_cos: float = 0.1,
+    depth_tolerance: float = 0.01,
+) -> ViewCandidates:
+    """The K best photos of every face over all photos (streamed: one photo's scores at a time)."""
+    n_faces = len(faces)
+    top_view = np.full((n_faces, k), -1, dtype=np.int32)
+    top_score = np.zeros((n_faces, k), dtype=np.float32)
+    top_ppu = np.zeros((n_faces, k), dtype=np.float32)
+    rows = np.arange(n_faces)[:, None]
+    for index, (view, depth_map) in enumerate(zip(views, depth_maps)):
+        s, ppu = score_faces(view, depth_map, vertices, faces, normals, areas,
+                             score=score, min_angle_cos=min_angle_cos, depth_tolerance=depth_tolerance)
+        log.debug("view selection: %s scores %d faces", view.name, int((s > 0).sum()))
+        all_view = np.concatenate([top_view, np.where(s > 0, index, -1).astype(np.int32)[:, None]], axis=1)
+        all_score = np.concatenate([top_score, s[:, None]], axis=1)
+        all_ppu = np.concatenate([top_ppu, ppu[:, None]], axis=1)
+        # Stable sort on -score: ties keep the earlier photo, so the result is deterministic.
+        order = np.argsort(-all_score, axis=1, kind="stable")[:, :k]
+        top_view, top_score, top_ppu = all_view[rows, order], all_score[rows, order], all_ppu[rows, order]
+    top_view[top_score <= 0] = -1
+    return ViewCandidates(view=top_view, score=top_score, pixels_per_unit=top_ppu)
