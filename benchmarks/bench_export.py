@@ -15,6 +15,7 @@ import cv2
 import numpy as np
 
 from frontex_sfm.export import save_textured_mesh
+from frontex_sfm.export import images
 from frontex_sfm.export.images import encode_page
 from frontex_sfm.mesh.load import load_mesh
 from frontex_sfm.mesh.wrl import read_wrl
@@ -55,11 +56,17 @@ def main() -> None:
         out = Path(tmp)
         for fmt in ("png", "jpeg"):
             for suffix in (".glb", ".obj", ".wrl"):
+                images._cache.clear()  # cold: each format encodes its page
                 t = time.perf_counter()
                 files = save_textured_mesh(mesh, out / f"m_{fmt}{suffix}", image_format=fmt)
                 dt = time.perf_counter() - t
                 size = sum(p.stat().st_size for p in files) / 1e6
                 print(f"  export {suffix} {fmt:4s}: {dt:6.2f} s  ({size:.0f} MB in {len(files)} files)")
+            images._cache.clear()
+            t = time.perf_counter()
+            for suffix in (".glb", ".obj", ".wrl"):
+                save_textured_mesh(mesh, out / f"all_{fmt}{suffix}", image_format=fmt)
+            print(f"  export all three {fmt:4s} (page encoded once): {time.perf_counter() - t:6.2f} s")
         for name in ("m_png.wrl", "m_png.obj", "m_png.glb"):
             t = time.perf_counter()
             load_mesh(out / name)

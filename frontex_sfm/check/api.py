@@ -243,6 +243,8 @@ def check(
             points, or collinear ones.
     """
     options = _options(options, overrides)
+    if write_aligned is not None and not isinstance(colmap, pycolmap.Reconstruction):
+        _refuse_input_folder(Path(write_aligned), Path(colmap))
     if isinstance(colmap, pycolmap.Reconstruction):
         rec, colmap_source = colmap, "COLMAP model"
     else:
@@ -295,6 +297,12 @@ def check(
     return result
 
 
+def _refuse_input_folder(out_dir: Path, colmap_dir: Path) -> None:
+    if colmap_dir.exists() and out_dir.exists() and out_dir.resolve() == colmap_dir.resolve():
+        raise FrontexError(f"--write-aligned {out_dir}: that is the input COLMAP model; choose "
+                           "another folder (the input is never overwritten).")
+
+
 def write_aligned_model(result: CheckResult, out_dir: str | Path) -> Path:
     """Write the model in the control frame as COLMAP binary files into out_dir.
 
@@ -303,9 +311,8 @@ def write_aligned_model(result: CheckResult, out_dir: str | Path) -> Path:
     """
     out_dir = Path(out_dir)
     src = result.sources.get("colmap")
-    if src and Path(src).exists() and out_dir.exists() and out_dir.resolve() == Path(src).resolve():
-        raise FrontexError(f"--write-aligned {out_dir}: that is the input COLMAP model; choose "
-                           "another folder (the input is never overwritten).")
+    if src:
+        _refuse_input_folder(out_dir, Path(src))
     out_dir.mkdir(parents=True, exist_ok=True)
     rec = result.aligned_reconstruction()
     tmp = Path(tempfile.mkdtemp(prefix=".aligned-", dir=out_dir.parent))

@@ -76,7 +76,7 @@ def result_to_json(result: "CheckResult") -> dict[str, Any]:
             "residual": _num(p.residual), "outlier": p.outlier,
         } for p in result.points],
         "photos": [{
-            "name": p.name, "verdict": p.verdict, "reasons": list(p.reasons),
+            "name": p.name, "verdict": p.verdict, "reasons": list(p.reasons), "notes": list(p.notes),
             "figures": {k: (_num(v) if not isinstance(v, str) else v) for k, v in p.figures.items()},
             "point_errors_px": {k: _num(v) for k, v in p.point_errors_px.items()},
             "excluded": dict(p.excluded),
@@ -124,7 +124,8 @@ def format_table(result: "CheckResult") -> str:
                      _fmt(f.get("rms_px"), ".2f"), _fmt(f.get("max_px"), ".2f"),
                      _fmt(f.get("focal_diff_pct"), "+.2f"), _fmt(f.get("pp_diff_px"), ".1f"),
                      _fmt(f.get("rotation_diff_deg"), ".2f"), _fmt(None if rel is None else 100 * rel, ".1f"),
-                     p.reasons[0] if p.verdict != "ok" else ""))
+                     (p.reasons[0] + (f" (+{len(p.reasons) - 1} more)" if len(p.reasons) > 1 else ""))
+                     if p.verdict != "ok" else ""))
     widths = [max(len(r[c]) for r in rows) for c in range(len(rows[0]) - 1)]
     lines = ["  ".join(cell.ljust(w) for cell, w in zip(r[:-1], widths)) + "  " + r[-1] for r in rows]
     lines.insert(1, "-" * min(120, len(lines[0])))

@@ -55,9 +55,9 @@ class CheckOptions(_Options):
                           "distance to its control points")
     centre_failed_rel: PositiveFloat = 0.10
     reprojection_suspicious_px: PositiveFloat = Field(
-        3.0, description="RMS distance between the marks and the known points projected through "
+        5.0, description="RMS distance between the marks and the known points projected through "
                          "the aligned COLMAP camera, pixels")
-    reprojection_failed_px: PositiveFloat = 10.0
+    reprojection_failed_px: PositiveFloat = 15.0
     outlier_threshold: PositiveFloat = Field(
         5.0, description="a control point is an outlier when its alignment residual exceeds this "
                          "many times the median residual (a mark: this many times the photo's "

@@ -121,8 +121,11 @@ class MeshCaster:
         a RayHits of those k rays (cheaper when most rays miss)."""
         d = np.asarray(directions, dtype=np.float64).reshape(-1, 3)
         n = len(d)
-        d = d / np.sqrt(np.einsum("ij,ij->i", d, d))[:, None]
+        norm = np.sqrt(_dot(d, d))
+        if np.abs(norm - 1.0).max(initial=0.0) > 1e-12:
+            d = d / norm[:, None]
         origins = np.asarray(origins, dtype=np.float64)
+        single = origins.size == 3
         empty = (np.zeros(0, dtype=np.int64),
                  RayHits(np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3))))
         if n == 0 or self.num_faces == 0:
@@ -136,7 +139,7 @@ class MeshCaster:
         if len(ray) == 0:
             return empty
         tri = query[ray].astype(np.int64)
-        oo = np.broadcast_to(origins, (n, 3))[ray]
+        oo = np.broadcast_to(origins.reshape(1, 3), (len(ray), 3)) if single else origins.reshape(-1, 3)[ray]
         dd = d[ray]
         # Moeller-Trumbore on the hit triangle in float64: exact point on the ray + barycentrics.
         e1, e2 = self._e1[tri], self._e2[tri]
@@ -203,8 +206,10 @@ def camera_rays(view: View, uv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     uv = np.ascontiguousarray(uv, dtype=np.float64).reshape(-1, 2)
     xy = np.asarray(view.camera.cam_from_img(uv), dtype=np.float64).reshape(-1, 2)
     R = view.R
-    d = xy @ R[:2] + R[2]  # R^T (x, y, 1), in row-vector form
-    d /= np.sqrt(np.einsum("ij,ij->i", d, d))[:, None]
+    inv_norm = 1.0 / np.sqrt(xy[:, 0] ** 2 + xy[:, 1] ** 2 + 1.0)
+    d = np.empty((len(xy), 3))
+    for k in range(3):  # d = R^T (x, y, 1) / |(x, y, 1)|, column by column (3 columns, not rows)
+        d[:, k] = (xy[:, 0] * R[0, k] + xy[:, 1] * R[1, k] + R[2, k]) * inv_norm
     return view.center, d
 
 

@@ -187,57 +187,67 @@ class FacadeTexture:
         return np.clip(out, 0.0, 1.0)
 
     # -- wall: bricks + cornice + windows --------------------------------------------------
+    # Computed in float32 (coordinates of a 10 m facade keep ~1 micrometre resolution) and with
+    # the window / cornice terms evaluated only where they can be non-zero: photos need
+    # millions of texture look-ups each.
     def _wall(self, s: np.ndarray, t: np.ndarray, reg: np.ndarray) -> np.ndarray:
-        lb, hb = self.brick_length, self.brick_height
+        f32 = np.float32
+        s = s.astype(f32)
+        t = t.astype(f32)
+        lb, hb = f32(self.brick_length), f32(self.brick_height)
         row = np.floor(t / hb)
-        shift = 0.5 * lb * np.mod(row, 2.0)  # running bond
-        x = (s + shift) / lb
+        x = (s + f32(0.5) * lb * np.mod(row, f32(2.0))) / lb  # running bond
         col = np.floor(x)
         fu = x - col
         fv = t / hb - row
         d = np.minimum(np.minimum(fu, 1 - fu) * lb, np.minimum(fv, 1 - fv) * hb)  # metres to joint
-        mortar = 1.0 - _smoothstep(0.004, 0.016, d)
-        # Per-brick brightness change, hidden under the mortar at brick boundaries (w = 1 there),
-        # so the colour is continuous.
-        var = 0.82 + 0.3 * _hash01(reg, row, col, seed=self.seed)
-        ph = self.region_phase[reg]
-        weather = 1.0 + 0.06 * np.sin(0.9 * s + ph[:, 0]) * np.sin(0.7 * t + ph[:, 1]) \
-            + 0.04 * np.sin(2.3 * s - 1.7 * t + ph[:, 2])
-        brick = self.region_brick[reg] * (var * weather)[:, None]
-        col_rgb = _mix(brick, np.full_like(brick, 0.78), mortar)
+        mortar = 1 - _smoothstep(0.004, 0.016, d)
+        # Per-brick brightness change, hidden under the mortar at brick boundaries (weight 1
+        # there), so the colour is continuous.
+        var = (0.82 + 0.3 * _hash01(reg, row, col, seed=self.seed)).astype(f32)
+        ph = self.region_phase[reg].astype(f32)
+        weather = 1 + f32(0.06) * np.sin(f32(0.9) * s + ph[:, 0]) * np.sin(f32(0.7) * t + ph[:, 1]) \
+            + f32(0.04) * np.sin(f32(2.3) * s - f32(1.7) * t + ph[:, 2])
+        k = var * weather * (1 - mortar)
+        out = self.region_brick[reg].astype(f32) * k[:, None]
+        out += (f32(0.78) * mortar)[:, None]
 
-        # Cornice band at every floor line above the ground (light stone with two grooves).
-        tf = np.mod(t, self.floor_height)
-        floor = np.floor(t / self.floor_height)
-        band = _box_edge(tf, 0.0, 0.28, 0.02) * (floor >= 1)
-        band = np.maximum(band, _box_edge(tf, self.floor_height - 0.02, self.floor_height + 0.28, 0.02)
-                          * (floor >= 0))
-        groove = 0.25 * (_box_edge(tf, 0.07, 0.10, 0.012) + _box_edge(tf, 0.18, 0.21, 0.012))
-        trim = self.region_trim[reg] * (1.0 - groove)[:, None]
-        col_rgb = _mix(col_rgb, trim, band)
+        fh = f32(self.floor_height)
+        tf = np.mod(t, fh)
+        floor = np.floor(t / fh)
+        # Cornice band just above every floor line (light stone with two grooves).
+        sel = np.flatnonzero((tf < 0.30) & (floor >= 1))
+        if len(sel):
+            tb = tf[sel]
+            band = _box_edge(tb, 0.0, 0.28, 0.02)
+            groove = 0.25 * (_box_edge(tb, 0.07, 0.10, 0.012) + _box_edge(tb, 0.18, 0.21, 0.012))
+            trim = self.region_trim[reg[sel]] * (1 - groove)[:, None]
+            out[sel] = _mix(out[sel], trim, band)
 
-        # Windows: one per bay and floor.
-        su = np.mod(s, self.bay_width)
-        bay = np.floor(s / self.bay_width)
-        win_lo, win_hi = 0.6, 1.9
-        sill_lo, top = 0.9, 2.4
-        inside = _box_edge(su, win_lo, win_hi, 0.012) * _box_edge(tf, sill_lo, top, 0.012)
-        glass = _box_edge(su, win_lo + 0.07, win_hi - 0.07, 0.012) * \
-            _box_edge(tf, sill_lo + 0.07, top - 0.07, 0.012)
-        mid_u = 0.5 * (win_lo + win_hi)
-        mullion = np.maximum(_box_edge(su, mid_u - 0.025, mid_u + 0.025, 0.012),
-                             _box_edge(tf, 1.85 - 0.025, 1.85 + 0.025, 0.012))
-        glass = glass * (1.0 - mullion)
-        # Glass: dark blue-grey, a vertical gradient and a soft diagonal reflection, varying per window.
-        wv = _hash01(reg, bay, floor, seed=self.seed + 7)
-        refl = 0.5 + 0.5 * np.sin(4.0 * (su - tf) + 6.0 * wv)
-        glass_rgb = np.column_stack([0.16 + 0.10 * refl, 0.22 + 0.12 * refl, 0.30 + 0.14 * refl]) \
-            * (0.8 + 0.3 * (tf - sill_lo) / (top - sill_lo))[:, None]
-        frame_rgb = np.column_stack([0.92 - 0.1 * wv, 0.92 - 0.05 * wv, 0.90 + 0.0 * wv])
-        win_rgb = _mix(frame_rgb, glass_rgb, glass)
-        sill = _box_edge(su, win_lo - 0.08, win_hi + 0.08, 0.012) * _box_edge(tf, sill_lo - 0.10, sill_lo, 0.012)
-        col_rgb = _mix(col_rgb, self.region_trim[reg] * 0.92, sill)
-        return _mix(col_rgb, win_rgb, inside)
+        # Windows (one per bay and floor) with sills below them.
+        win_lo, win_hi, sill_lo, top = 0.6, 1.9, 0.9, 2.4
+        su = np.mod(s, f32(self.bay_width))
+        sel = np.flatnonzero((su > win_lo - 0.1) & (su < win_hi + 0.1) & (tf > sill_lo - 0.12) & (tf < top + 0.02))
+        if len(sel):
+            u, v, r = su[sel], tf[sel], reg[sel]
+            sill = _box_edge(u, win_lo - 0.08, win_hi + 0.08, 0.012) * _box_edge(v, sill_lo - 0.10, sill_lo, 0.012)
+            cur = _mix(out[sel], self.region_trim[r] * 0.92, sill)
+            inside = _box_edge(u, win_lo, win_hi, 0.012) * _box_edge(v, sill_lo, top, 0.012)
+            glass = _box_edge(u, win_lo + 0.07, win_hi - 0.07, 0.012) * \
+                _box_edge(v, sill_lo + 0.07, top - 0.07, 0.012)
+            mid_u = 0.5 * (win_lo + win_hi)
+            mullion = np.maximum(_box_edge(u, mid_u - 0.025, mid_u + 0.025, 0.012),
+                                 _box_edge(v, 1.85 - 0.025, 1.85 + 0.025, 0.012))
+            glass = glass * (1 - mullion)
+            # Glass: dark blue-grey, a vertical gradient and a soft diagonal reflection, per window.
+            wv = _hash01(r, np.floor(s[sel] / f32(self.bay_width)), floor[sel], seed=self.seed + 7)
+            refl = 0.5 + 0.5 * np.sin(4.0 * (u - v) + 6.0 * wv)
+            glass_rgb = np.column_stack([0.16 + 0.10 * refl, 0.22 + 0.12 * refl, 0.30 + 0.14 * refl]) \
+                * (0.8 + 0.3 * (v - sill_lo) / (top - sill_lo))[:, None]
+            frame_rgb = np.column_stack([0.92 - 0.1 * wv, 0.92 - 0.05 * wv, np.full_like(wv, 0.90)])
+            win_rgb = _mix(frame_rgb, glass_rgb, glass)
+            out[sel] = _mix(cur, win_rgb, inside)
+        return out
 
     # -- roof: staggered tiles --------------------------------------------------------------
     def _roof(self, s: np.ndarray, t: np.ndarray, reg: np.ndarray) -> np.ndarray:
@@ -311,3 +321,94 @@ class SolidTexture:
         checker = 0.5 + (checker - 0.5) * _smoothstep(0.08 * self.scale, 0.2 * self.scale, np.hypot(p[:, 0], p[:, 1]))
         light = 0.75 + 0.2 * stripe + 0.15 * (checker - 0.5)
         return np.clip(col * light[:, None], 0.0, 1.0)
+
+
+# ----------------------------------------------------------------------------------------------
+# Baking a field into an atlas (a reference "ideal product")
+
+
+def bake_atlas(vertices: np.ndarray, faces: np.ndarray, texture: TextureField, texel_size: float, *,
+               supersample: int = 2, padding: int = 2,
+               page_width: int = 2048) -> tuple[np.ndarray, np.ndarray, list[np.ndarray]]:
+    """Bake a texture field into a simple atlas: every face gets its own rectangle, laid flat
+    in the face's plane at ``texel_size`` metres per texel (so the face-to-atlas map is a
+    similarity), packed in shelves onto pages of width ``page_width``.
+
+    Every texel of a rectangle (including ``padding`` texels of gutter around the triangle)
+    is the box-filtered mean of s x s samples of the field on the face's plane, so bilinear
+    look-ups near triangle edges never read empty texture. This is the texture an ideal
+    front-texture method would produce; rendering it with
+    :func:`frontex_sfm.synthetic.render.render_textured` must reproduce the truth.
+
+    Args:
+        vertices: (V, 3) world; faces: (F, 3) int; texture: the field to bake.
+        texel_size: metres per texel.
+
+    Returns:
+        corner_uvs: (F, 3, 2) glTF-convention UVs of each face corner (texel centres at
+            (i + 0.5) / size); face_page: (F,) int64; pages: list of (H, W, 3) uint8 RGB.
+    """
+    v = np.asarray(vertices, dtype=np.float64)
+    f = np.asarray(faces, dtype=np.int64)
+    p0, p1, p2 = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
+    e1, e2 = p1 - p0, p2 - p0
+    a = e1 / np.linalg.norm(e1, axis=1, keepdims=True)
+    n = np.cross(e1, e2)
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    c = np.cross(n, a)
+    # Face corners in texel units of the face's own frame (origin p0, axes a, c).
+    loc = np.zeros((len(f), 3, 2))
+    loc[:, 1, 0] = np.linalg.norm(e1, axis=1)
+    loc[:, 2, 0] = np.einsum("ij,ij->i", e2, a)
+    loc[:, 2, 1] = np.einsum("ij,ij->i", e2, c)
+    loc /= texel_size
+    lo = loc.min(axis=1)
+    size = np.ceil(loc.max(axis=1) - lo).astype(np.int64) + 2 * padding  # (F, 2) w, h
+
+    # Shelf packing (a loop over faces; bookkeeping only, texels are filled vectorised below).
+    order = np.argsort(-size[:, 1], kind="stable")
+    rect = np.zeros((len(f), 3), dtype=np.int64)  # page, x0, y0
+    page_heights: list[int] = []
+    page, x, y, shelf = 0, 0, 0, 0
+    max_h = max(page_width, int(size[:, 1].max(initial=0)))
+    for i in order:
+        w, h = int(size[i, 0]), int(size[i, 1])
+        if x + w > page_width and x > 0:
+            x, y, shelf = 0, y + shelf, 0
+        if y + h > max_h and y > 0:
+            page_heights.append(y + shelf if shelf else y)
+            page, x, y, shelf = page + 1, 0, 0, 0
+        rect[i] = (page, x, y)
+        x += w
+        shelf = max(shelf, h)
+    page_heights.append(y + shelf)
+    widths = [max(page_width, int(size[:, 0].max(initial=1)))] * len(page_heights)
+
+    # Fill all texels of all rectangles.
+    counts = size[:, 0] * size[:, 1]
+    owner = np.repeat(np.arange(len(f)), counts)
+    k = np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts, counts)
+    ti = k % size[owner, 0]
+    tj = k // size[owner, 0]
+    s = int(supersample)
+    acc = np.zeros((len(owner), 3))
+    for jj in range(s):
+        for ii in range(s):
+            ls = (ti + (ii + 0.5) / s - padding + lo[owner, 0]) * texel_size
+            lt = (tj + (jj + 0.5) / s - padding + lo[owner, 1]) * texel_size
+            pts = p0[owner] + ls[:, None] * a[owner] + lt[:, None] * c[owner]
+            acc += texture(owner, pts)
+    acc /= s * s
+    pages = [np.zeros((ph, pw, 3), dtype=np.uint8) for ph, pw in zip(page_heights, widths)]
+    pg = rect[owner, 0]
+    px = rect[owner, 1] + ti
+    py = rect[owner, 2] + tj
+    col = np.rint(np.clip(acc, 0, 1) * 255).astype(np.uint8)
+    for p in range(len(pages)):
+        sel = pg == p
+        pages[p][py[sel], px[sel]] = col[sel]
+    # Corner UVs: texel coordinate of a corner = rect origin + padding + (loc - lo).
+    texel = rect[:, None, 1:3] + padding + (loc - lo[:, None, :])
+    dims = np.array([[widths[p], page_heights[p]] for p in rect[:, 0]], dtype=np.float64)
+    corner_uvs = texel / dims[:, None, :]
+    return corner_uvs, rect[:, 0].astype(np.int64), pages

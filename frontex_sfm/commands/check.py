@@ -1,0 +1,62 @@
+"""``frontex check --colmap SPARSE --control FILE [-o REPORT_DIR] [--write-aligned OUT]``.
+
+Checks every COLMAP camera against surveyed control points and prints a table; exit status 0 when
+no photo failed, 1 when one did (so scripts can stop), 2 on bad input.
+"""
+
+from __future__ import annotations
+
+import argparse
+import typing
+
+from ..config.options import CheckOptions
+
+#: Options of the texturing pipeline, not of the check itself.
+_PIPELINE_ONLY = ("on_failed", "align_to_control")
+
+
+def _flag(name: str) -> str:
+    return "--" + name.replace("_", "-")
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--colmap", required=True, metavar="SPARSE",
+                        help="COLMAP sparse model folder (cameras/images/points3D .bin or .txt)")
+    parser.add_argument("--control", required=True, metavar="FILE",
+                        help="control points and their marks (.yaml or .csv, as for frontex calibrate); "
+                             "photos named as in the COLMAP model")
+    parser.add_argument("-o", "--output", metavar="REPORT_DIR",
+                        help="write check.json and report.html there")
+    parser.add_argument("--write-aligned", metavar="OUT",
+                        help="write the COLMAP model transformed into the control frame (binary) there")
+    group = parser.add_argument_group("thresholds (see docs/check.md)")
+    # One flag per CheckOptions field, so the CLI cannot drift from the options model.
+    for name, info in CheckOptions.model_fields.items():
+        if name in _PIPELINE_ONLY:
+            continue
+        kind = info.annotation
+        args = [a for a in typing.get_args(kind) if a is not type(None)]
+        convert = args[0] if args else kind
+        if convert not in (int, float):
+            convert = float
+        help_text = (info.description + " " if info.description else "") + "(default %(default)s)"
+        group.add_argument(_flag(name), dest=name, type=convert, default=info.default,
+                           metavar="N" if convert is int else "X", help=help_text.replace("%", "%%")
+                           .replace("%%(default)s", "%(default)s"))
+
+
+def main(args: argparse.Namespace) -> int:
+    from ..check import check
+    from ..check.report import format_table
+    from ..progress import log
+
+    overrides = {name: getattr(args, name) for name in CheckOptions.model_fields if name not in _PIPELINE_ONLY}
+    result = check(args.colmap, args.control, options=CheckOptions(), output_dir=args.output,
+                   write_aligned=args.write_aligned, **overrides)
+    print(format_table(result))
+    if args.output:
+        log.info("wrote %s/check.json and %s/report.html", args.output, args.output)
+    if result.any_failed:
+        log.warning("%d photo(s) failed: %s", len(result.failed), ", ".join(result.failed))
+        return 1
+    return 0
