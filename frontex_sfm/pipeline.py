@@ -17,7 +17,7 @@ import numpy as np
 from .atlas import auto_texel_size, build_atlas
 from .baking import bake
 from .cameras.view import View
-from .config.options import ExportOptions, TextureOptions
+from .config.options import CheckOptions, ExportOptions, TextureOptions
 from .errors import FrontexError, InputFileError
 from .mesh.clean import check_mesh, face_areas_normals
 from .progress import StageTimer, log
@@ -68,7 +68,8 @@ def _check_photos(views: list[View], images_dir: Path | None, strict: bool, sour
 
 def load_scene(*, mesh: str | Path, colmap: str | Path | None = None, images: str | Path | None = None,
                cameras: str | Path | None = None, views: list[View] | None = None,
-               strict: bool = False) -> Scene:
+               strict: bool = False, control: str | Path | None = None,
+               check_options: CheckOptions | None = None) -> Scene:
     """Load cameras and mesh.
 
     Args:
@@ -79,6 +80,13 @@ def load_scene(*, mesh: str | Path, colmap: str | Path | None = None, images: st
         cameras: the output folder of ``frontex calibrate`` (a COLMAP model + calibration.json).
         views: already built views (Python API), instead of colmap/cameras.
         strict: fail on a missing photo instead of skipping it.
+        control: control points (YAML/CSV as for ``frontex calibrate``). The COLMAP cameras are
+            checked against them first (``frontex_sfm.check``); photos that fail are left out
+            (or the run stops: ``check_options.on_failed``), and with
+            ``check_options.align_to_control`` the cameras are brought into the control points'
+            frame, for a mesh that lives in that frame (CAD or survey model). The check's result
+            is in ``scene.notes["check"]``.
+        check_options: thresholds and the two choices above.
     """
     from .cameras.colmap_source import load_colmap_views
     from .mesh.load import load_mesh
@@ -97,8 +105,25 @@ def load_scene(*, mesh: str | Path, colmap: str | Path | None = None, images: st
                 raise InputFileError(images, "is not a folder.", "Give the folder that holds the photos.")
             views = load_colmap_views(source, images)
         views = _check_photos(views, Path(images) if images else None, strict, str(source))
+    notes: dict = {}
+    if control is not None:
+        model_dir = colmap if colmap is not None else cameras
+        views, notes["check"] = _check_against_control(views, model_dir, control, check_options or CheckOptions())
     vertices, faces = load_mesh(mesh)
-    return Scene(views=list(views), vertices=vertices, faces=faces, mesh_path=Path(mesh))
+    return Scene(views=list(views), vertices=vertices, faces=faces, mesh_path=Path(mesh), notes=notes)
+
+
+def _check_against_control(views: list[View], model_dir, control, options: CheckOptions):
+    """Run the control-point check on the model, then drop failed photos and align if asked."""
+    from .check import apply_to_views, check
+
+    if model_dir is None:
+        raise FrontexError("control points need a COLMAP model (--colmap or --cameras) to check.")
+    result = check(model_dir, control, options)
+    kept = apply_to_views(views, result, align=options.align_to_control, on_failed=options.on_failed)
+    log.info("control-point check: %d photo(s) ok or suspicious, %d failed%s", len(kept),
+             len(views) - len(kept), "; cameras brought into the control frame" if options.align_to_control else "")
+    return kept, result
 
 
 def _calibrate_output_views(folder: Path) -> list[View]:
@@ -203,6 +228,10 @@ def texture(scene: Scene, options: TextureOptions | None = None, **overrides) ->
         "seconds": {k: round(s, 3) for k, s in timer.seconds.items()} | {"total": round(total, 3)},
         "view_per_face": _view_per_face(len(scene.faces), kept, candidates.best),
     }
+    if "check" in scene.notes:
+        result = scene.notes["check"]
+        report["check"] = {"failed": list(result.failed), "outliers": list(result.outliers),
+                           "scale": float(result.sim3.scale)}
     if report["faces_unseen"]:
         log.warning("%d face(s) are seen by no photo; their texels are filled from their neighbours",
                     report["faces_unseen"])

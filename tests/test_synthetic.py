@@ -61,7 +61,7 @@ def test_texture_is_deterministic_in_range_and_continuous_across_facade_diagonal
     assert np.abs(c1 - building_scene(seed=5, n_views=6, width=W, height=H).texture(faces, pts)).max() > 0.1
     # The two triangles of the south facade share one front frame: on their common diagonal
     # both give the same colour, and 1 mm apart the colour barely changes.
-    f0, f1 = sc.groups["facades"][:2]
+    f0, f1 = sc.groups["facade_south"]
     shared = np.intersect1d(sc.faces[f0], sc.faces[f1])
     assert len(shared) == 2
     t = np.linspace(0.01, 0.99, 400)[:, None]
@@ -100,9 +100,9 @@ def test_every_face_seen_in_a_photo_faces_that_camera(building):
 
 def test_pixel_ray_hits_the_face_it_should(building):
     sc = building
-    view = sc.views[int(np.argmin(sc.view_angles()[:, sc.groups["facades"][0]]))]  # most frontal on south facade
+    view = sc.views[int(np.argmin(sc.view_angles()[:, sc.groups["facade_south"][0]]))]  # most frontal
     hits = cast_pixels(sc.caster, view)
-    facade = sc.groups["facades"][:2]  # the south facade's two triangles
+    facade = sc.groups["facade_south"]  # two triangles
     # A point on the upper south facade (above the 3.6 m annex) must be seen on that facade ...
     visible = np.array([[-3.0, -4.0, 4.5], [0.5, -4.0, 5.0], [-5.0, -4.0, 1.0]])
     uv, _ = project_points(view, visible)
@@ -142,9 +142,17 @@ def test_distorted_photo_undistorts_to_the_pinhole_photo(building_cv):
     und = undistort_photo(img_cv, view, pin)
     inner = mask_pin.copy()
     inner[:8], inner[-8:], inner[:, :8], inner[:, -8:] = False, False, False, False
-    # Correct distortion model: the undistorted photo matches; ignoring distortion does not.
-    assert psnr(und, img_pin, inner) > 24.0
-    assert psnr(img_cv, img_pin, inner) < psnr(und, img_pin, inner) - 6.0
+    # Compared after a 1 px Gaussian blur: at 320 x 240 the bricks alias, and the resampling
+    # in undistort_photo would otherwise dominate. Correct distortion model: the undistorted
+    # photo matches (measured 34.3 dB); ignoring distortion does not (27.1 dB).
+    import cv2
+
+    def blur(x):
+        return cv2.GaussianBlur(x, (0, 0), 1.0)
+
+    good = psnr(blur(und), blur(img_pin), inner)
+    assert good > 32.0
+    assert psnr(blur(img_cv), blur(img_pin), inner) < good - 5.0
 
 
 def test_occlusion_scene_hides_part_of_facade_in_its_best_view():
@@ -187,19 +195,19 @@ def test_textured_render_of_baked_truth_reproduces_truth(building):
         truth, m1 = render_truth(sc, view, 4)
         tex, m2 = render_textured(sc.vertices, sc.faces, cuv, fpage, pages, view, 4)
         assert (m1 == m2).all()
-        assert psnr(truth, tex, m1) > 31.0
-        assert ssim(truth, tex, m1) > 0.95
+        assert psnr(truth, tex, m1) > 31.0  # measured 33.7 and 34.8 dB
+        assert ssim(truth, tex, m1) > 0.95  # measured 0.977 and 0.982
         # A wrong UV convention (v up instead of down) must fail clearly.
         flipped = cuv.copy()
         flipped[..., 1] = 1.0 - flipped[..., 1]
         bad, _ = render_textured(sc.vertices, sc.faces, flipped, fpage, pages, view, 4)
-        assert psnr(truth, bad, m1) < 15.0
+        assert psnr(truth, bad, m1) < 15.0  # measured 11.2 and 10.0 dB
 
 
 def test_projective_baseline_beats_affine_pasting_on_an_oblique_facade(building):
     sc = building
-    f0, f1 = sc.groups["facades"][2:4]  # east gable wall: pentagon, first two triangles
-    ang = sc.view_angles()[:, f0]
+    facade = sc.groups["facade_north"]  # 12.5 x 6 m, two triangles
+    ang = sc.view_angles()[:, facade[0]]
     src = int(np.argmin(np.where((ang > 60) & (ang < 80), ang, np.inf)))
     evalv = int(np.argmin(ang))
     assert 60 < ang[src] < 80 and ang[evalv] < 30
@@ -207,11 +215,11 @@ def test_projective_baseline_beats_affine_pasting_on_an_oblique_facade(building)
     hi = building_scene(seed=0, n_views=6, width=4 * W, height=4 * H)
     photo, _ = render_photo(hi, hi.views[src], 2)
     face_view = np.full(len(sc.faces), -1)
-    face_view[sc.groups["facades"][2:5]] = 0
+    face_view[facade] = 0
     proj, mproj = render_projective(sc.vertices, sc.faces, sc.views[evalv], [hi.views[src]], [photo], face_view, 2)
     truth, mt = render_truth(sc, sc.views[evalv], 2)
     hits = cast_pixels(sc.caster, sc.views[evalv])
-    on_face = np.isin(hits.face[..., 0], sc.groups["facades"][2:5]) & mproj & mt
+    on_face = np.isin(hits.face[..., 0], facade) & mproj & mt
     assert on_face.sum() > 2000
     # Affine pasting: photo coordinates of the vertices / photo size as UVs, the photo as page.
     uv, _ = project_points(hi.views[src], sc.vertices)
@@ -219,8 +227,8 @@ def test_projective_baseline_beats_affine_pasting_on_an_oblique_facade(building)
     aff, _ = render_textured(sc.vertices, sc.faces, corner_uvs, np.zeros(len(sc.faces), int), [photo],
                              sc.views[evalv], 2)
     p_proj, p_aff = psnr(truth, proj, on_face), psnr(truth, aff, on_face)
-    assert p_proj > 27.0
-    assert p_proj > p_aff + 5.0
+    assert p_proj > 28.0  # measured 30.8 dB
+    assert p_proj > p_aff + 8.0  # affine pasting: 12.6 dB (windows bent at the diagonal)
 
 
 def test_photometric_change_and_transient_geometry(building):

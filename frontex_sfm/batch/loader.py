@@ -276,6 +276,11 @@ def _missing_inputs(job: Job, locate) -> list[str]:
     return problems
 
 
+def job_input_problems(job: Job, label: str) -> list[str]:
+    """Missing or wrong-kind input paths of a job built in Python (messages start with ': ')."""
+    return _missing_inputs(job, lambda keys: (format_path(label, keys), None))
+
+
 def validate_jobs(jobs: list[LoadedJob]) -> None:
     """Checks across all jobs: unique names and output folders, outputs apart from inputs."""
     problems = []
@@ -292,6 +297,12 @@ def validate_jobs(jobs: list[LoadedJob]) -> None:
         if other is not lj:
             problems.append(f"{lj.location()}: output {out} is also the output of {other.location()}; "
                             "every job needs its own output folder (e.g. output: out/{name}).")
+        if out.is_dir() and not (out / "frontex_job.json").is_file() and any(out.iterdir()):
+            problems.append(f"{lj.location()}: output {out} exists and was not written by frontex run "
+                            "(no frontex_job.json in it); it is never replaced. Choose another output "
+                            "folder or empty it.")
+        elif out.exists() and not out.is_dir():
+            problems.append(f"{lj.location()}: output {out} is a file; expected a folder.")
         for key, value in job.input_paths().items():
             inside = _is_within(out, value)
             if _is_within(value, out) or (inside and key != "workspace"):

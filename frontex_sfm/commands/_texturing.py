@@ -6,19 +6,34 @@ import argparse
 from pathlib import Path
 
 from ..config.cli_flags import add_model_flags, model_from_flags
-from ..config.options import ExportOptions, TextureOptions
+from ..config.options import CheckOptions, ExportOptions, TextureOptions
 from ..progress import log
 
 
 def add_texturing_flags(parser: argparse.ArgumentParser) -> None:
     add_model_flags(parser, TextureOptions, "texturing options")
     add_model_flags(parser, ExportOptions, "export options")
+    parser.add_argument("--control", metavar="FILE",
+                        help="control points (YAML/CSV): check the cameras against them first, leave out "
+                             "failed photos; with --align-to-control bring the cameras into their frame")
+    add_model_flags(parser, CheckOptions, "control-point check options (with --control)")
     parser.add_argument("--name", default="model", help="base name of the written files (default: model)")
+
+
+def scene_arguments(args: argparse.Namespace) -> dict:
+    """The load_scene keywords that come from the shared flags (strict, control, check options)."""
+    return {"strict": bool(getattr(args, "TextureOptions.strict", None)),
+            "control": getattr(args, "control", None),
+            "check_options": model_from_flags(args, CheckOptions)}
 
 
 def run_texturing(scene, args: argparse.Namespace, output_dir: Path) -> int:
     """Texture ``scene`` with the options of ``args``, write the files and print the summary."""
     from ..pipeline import summary_lines, texture, write_outputs
+
+    if "check" in scene.notes:
+        written = scene.notes["check"].write(output_dir / "check")
+        log.info("control-point check report: %s", ", ".join(str(p) for p in written.values()))
 
     texture_options = model_from_flags(args, TextureOptions)
     export_options = model_from_flags(args, ExportOptions)

@@ -21,7 +21,7 @@ from pathlib import Path
 
 from ..errors import FrontexError
 from ..progress import log
-from ._texturing import add_texturing_flags, run_texturing
+from ._texturing import add_texturing_flags, run_texturing, scene_arguments
 
 MESH_NAMES = ("meshed-poisson.ply", "meshed-delaunay.ply", "mesh.ply", "meshed-poisson.obj", "mesh.obj")
 
@@ -121,6 +121,6 @@ def main(args: argparse.Namespace) -> int:
     log.info("COLMAP workspace %s (%s layout): model %s, photos %s, mesh %s",
              ws, found.layout, found.sparse, found.images, found.mesh)
     scene = load_scene(mesh=found.mesh, colmap=found.sparse, images=found.images,
-                       strict=bool(getattr(args, "TextureOptions.strict", None)))
+                       **scene_arguments(args))
     output = Path(args.output) if args.output else ws / "frontex"
     return run_texturing(scene, args, output)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from ._texturing import add_texturing_flags, run_texturing
+from ._texturing import add_texturing_flags, run_texturing, scene_arguments
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -23,5 +23,5 @@ def main(args: argparse.Namespace) -> int:
     from ..pipeline import load_scene
 
     scene = load_scene(mesh=args.mesh, colmap=args.colmap, cameras=args.cameras, images=args.images,
-                       strict=bool(getattr(args, "TextureOptions.strict", None)))
+                       **scene_arguments(args))
     return run_texturing(scene, args, Path(args.output))

@@ -195,7 +195,9 @@ def building_scene(seed: int = 0, n_views: int = 10, width: int = 1600, height: 
     walls 6 m high, gable roof with its ridge along x at 9 m; a flat-roofed annex
     x in [1.25, 6.25], y in [-9, -4], 3.6 m high, against the south facade (which it partly
     hides). 26 triangles: facades are 2 triangles each (gable walls 3), roof planes 2 each.
-    Face groups: 'facades', 'roof', 'annex' (its walls and roof), 'bottom' (never seen).
+    Face groups: 'facades' (the four walls of the main block), 'facade_south', 'facade_north',
+    'facade_east', 'facade_west' (each of them), 'roof', 'annex' (its walls and flat roof),
+    'bottom' (never seen).
 
     Cameras: ``n_views`` on a ring around (0, -2) at 1.7 m height, radius 19-24 m (jittered by
     the seed), aiming at the building's middle. The first camera sits at 67 degrees from the
@@ -236,6 +238,8 @@ def building_scene(seed: int = 0, n_views: int = 10, width: int = 1600, height: 
     pm.add([(ax0, ay0, 0), (ax0, ay1, 0), (ax1, ay1, 0), (ax1, ay0, 0)], (0, 0, -1),
            material=PLAIN, region=10, origin=None, group="bottom")
     vertices, faces, texture, groups = _finish(pm, seed)
+    for r, side in enumerate(("south", "north", "east", "west")):
+        groups[f"facade_{side}"] = np.flatnonzero(texture.region == r).astype(np.int64)
 
     # Cameras: the south facade's normal points to azimuth -90 degrees.
     az = np.radians(-90.0 + 67.0 + 360.0 * np.arange(n_views) / n_views)
