@@ -82,69 +82,68 @@ def face_homographies(view: View, A: np.ndarray, b: np.ndarray) -> np.ndarray:
     return K @ M
 
 
-def rasterize_page(corner_texel: np.ndarray, face_ids: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+def rasterize_page(corner_texel: np.ndarray, face_ids: np.ndarray, size: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
     """Face id of every texel of one page, -1 where none.
 
     Conservative: a texel belongs to a face when its square overlaps the face's triangle, so the
-    texels around a chart's border that bilinear filtering reads are painted from the face's
-    own map (just past its edge) rather than left for the gutter fill. Where several faces cover
-    a texel, the one whose interior is deepest at the texel centre wins.
+    texels around a chart's border that bilinear filtering reads are painted from the face's own
+    map rather than left to the gutter fill. Texels whose centre lies inside a face take that
+    face; the others (border texels) take any face whose triangle their square overlaps.
 
     Args:
         corner_texel: (Fp, 3, 2) texel coordinates of the page's faces.
         face_ids: (Fp,) ids written into the map.
         size: (width, height) of the page.
+
+    Returns:
+        face_map: (H, W) int32; border: (H, W) bool, True for texels whose centre is outside
+        their face (their sample point must be clamped onto the face).
     """
     width, height = size
     face_map = np.full(width * height, -1, dtype=np.int32)
-    depth = np.full(width * height, -np.inf, dtype=np.float32)
-    lo = np.floor(corner_texel.min(axis=1) - 1.0).astype(np.int64)
-    hi = np.ceil(corner_texel.max(axis=1) + 1.0).astype(np.int64)
-    lo = np.clip(lo, 0, [width, height])
-    hi = np.clip(hi, 0, [width, height])
+    border_face = np.full(width * height, -1, dtype=np.int32)
+    p = corner_texel.astype(np.float64)
+    lo = np.clip(np.floor(p.min(axis=1) - 1.0).astype(np.int64), 0, [width, height])
+    hi = np.clip(np.ceil(p.max(axis=1) + 1.0).astype(np.int64), 0, [width, height])
     nx, ny = np.maximum(hi[:, 0] - lo[:, 0], 0), np.maximum(hi[:, 1] - lo[:, 1], 0)
     count = nx * ny
-    p = corner_texel
     e = [p[:, 1] - p[:, 0], p[:, 2] - p[:, 1], p[:, 0] - p[:, 2]]
     orient = np.sign(e[0][:, 0] * (-e[2][:, 1]) - e[0][:, 1] * (-e[2][:, 0]))
-    # Inward unit normals of the three edges, and the conservative margin of a unit square.
-    normals = []
+    # Inward unit normals of the three edges, and the margin by which a unit square centred
+    # at a texel centre reaches past an edge.
+    normals, margins = [], []
     for k in range(3):
         n = np.stack([-e[k][:, 1], e[k][:, 0]], axis=1) * orient[:, None]
         n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
-        normals.append(n)
-    margins = [0.5 * np.abs(n).sum(axis=1) for n in normals]
+        normals.append(n.astype(np.float32))
+        margins.append((0.5 * np.abs(n).sum(axis=1)).astype(np.float32))
     starts = np.concatenate([[0], np.cumsum(count)])
     f0 = 0
     while f0 < len(p):
-        f1 = int(np.searchsorted(starts, starts[f0] + RASTER_CHUNK, side="right")) - 1
-        f1 = max(f1, f0 + 1)
+        f1 = max(int(np.searchsorted(starts, starts[f0] + RASTER_CHUNK, side="right")) - 1, f0 + 1)
         idx = np.arange(f0, f1)
         cnt = count[idx]
         face = np.repeat(idx, cnt)
         local = np.arange(int(cnt.sum())) - np.repeat(starts[idx] - starts[f0], cnt)
-        ix = lo[face, 0] + local % np.maximum(nx[face], 1)
-        iy = lo[face, 1] + local // np.maximum(nx[face], 1)
-        cx, cy = ix + 0.5, iy + 0.5
-        inside = np.full(len(face), np.inf)
-        ok = np.ones(len(face), dtype=bool)
+        row_len = np.maximum(nx[face], 1)
+        ix = lo[face, 0] + local % row_len
+        iy = lo[face, 1] + local // row_len
+        cx, cy = (ix + 0.5).astype(np.float32), (iy + 0.5).astype(np.float32)
+        inside = np.ones(len(face), dtype=bool)
+        touch = np.ones(len(face), dtype=bool)
         for k in range(3):
-            d = (cx - p[face, k, 0]) * normals[k][face, 0] + (cy - p[face, k, 1]) * normals[k][face, 1]
-            ok &= d >= -margins[k][face]
-            inside = np.minimum(inside, d)
-        lin = (iy * width + ix)[ok]
-        score = inside[ok].astype(np.float32)
-        fid = face_ids[face[ok]]
-        order = np.argsort(score, kind="stable")
-        lin, score, fid = lin[order], score[order], fid[order]
-        # Keep the deepest candidate per texel: the last after the ascending sort.
-        uniq, last = np.unique(lin[::-1], return_index=True)
-        pick = len(lin) - 1 - last
-        better = score[pick] > depth[uniq]
-        face_map[uniq[better]] = fid[pick][better]
-        depth[uniq[better]] = score[pick][better]
+            pk = p[face, k].astype(np.float32)
+            d = (cx - pk[:, 0]) * normals[k][face, 0] + (cy - pk[:, 1]) * normals[k][face, 1]
+            inside &= d >= 0
+            touch &= d >= -margins[k][face]
+        lin = iy * width + ix
+        face_map[lin[inside]] = face_ids[face[inside]]
+        edge = touch & ~inside
+        border_face[lin[edge]] = face_ids[face[edge]]
         f0 = f1
-    return face_map.reshape(height, width)
+    border = (face_map < 0) & (border_face >= 0)
+    face_map[border] = border_face[border]
+    return face_map.reshape(height, width), border.reshape(height, width)
 
 
 def _remap(image: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
@@ -208,11 +207,19 @@ def clamp_to_triangles(p: np.ndarray, tri: np.ndarray) -> np.ndarray:
     return np.einsum("nk,nkd->nd", lam, tri)
 
 
-def texel_to_photo(view: View, A: np.ndarray, b: np.ndarray, face: np.ndarray, p: np.ndarray,
-                   H: np.ndarray | None = None, corners: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """Photo coordinates and footprint of texel centres p (N, 2) of faces ``face`` (N,).
+def texel_points(lin: np.ndarray, width: int, face: np.ndarray, border: np.ndarray,
+                 corner_texel: np.ndarray) -> np.ndarray:
+    """(N, 2) sample points of texels ``lin`` (y * width + x): their centres, clamped onto their
+    face ``face`` (N,) where ``border`` (N,) says the centre lies outside it."""
+    p = np.stack([lin % width + 0.5, lin // width + 0.5], axis=1).astype(np.float64)
+    if border.any():
+        p[border] = clamp_to_triangles(p[border], corner_texel[face[border]])
+    return p
 
-    With ``corners`` (F, 3, 2), points outside their face are first clamped onto it.
+
+def texel_to_photo(view: View, A: np.ndarray, b: np.ndarray, face: np.ndarray, p: np.ndarray,
+                   H: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Photo coordinates and footprint of texel sample points p (N, 2) of faces ``face`` (N,).
 
     Pinhole photos use the exact homography H (F, 3, 3); distorted photos map the texel's 3D
     point through the camera model. The footprint is the longer of the two columns of the
@@ -221,8 +228,6 @@ def texel_to_photo(view: View, A: np.ndarray, b: np.ndarray, face: np.ndarray, p
     Returns:
         uv: (N, 2) COLMAP pixel coordinates; footprint: (N,) pixels.
     """
-    if corners is not None:
-        p = clamp_to_triangles(p, corners[face])
     if H is not None:
         Hf = H[face]
         m = np.einsum("nij,nj->ni", Hf[:, :, :2], p) + Hf[:, :, 2]
@@ -296,25 +301,27 @@ class _PageTexels:
 
     lin: np.ndarray  # (N,) int64 texel index y * W + x
     face: np.ndarray  # (N,) int64
+    border: np.ndarray  # (N,) bool, centre outside the face (sample point clamped onto it)
     bounds: np.ndarray  # (n_views + 1,) start of each photo's run in lin
     unseen: int
 
 
-def assign_views(face_map: np.ndarray, A, b, corner_texel: np.ndarray, candidates: ViewCandidates, views: list[View],
-                 depth_maps: list[DepthMap], depth_tolerance: float) -> tuple[_PageTexels, int]:
+def assign_views(face_map: np.ndarray, border_map: np.ndarray, A, b, corner_texel: np.ndarray,
+                 candidates: ViewCandidates, views: list[View], depth_maps: list[DepthMap],
+                 depth_tolerance: float) -> tuple[_PageTexels, int]:
     """Choose the photo of every texel of a page: its face's best photo that sees the texel."""
-    height, width = face_map.shape
+    width = face_map.shape[1]
     lin_all = np.flatnonzero(face_map.ravel() >= 0)
     face_all = face_map.ravel()[lin_all].astype(np.int64)
-    view_of = np.full(len(lin_all), -1, dtype=np.int32)
+    border_all = border_map.ravel()[lin_all]
+    view_of = np.full(len(lin_all), -1, dtype=np.int16)
     fallback = 0
     for c0 in range(0, len(lin_all), SAMPLE_CHUNK):
-        lin = lin_all[c0:c0 + SAMPLE_CHUNK]
-        face = face_all[c0:c0 + SAMPLE_CHUNK]
-        p = np.stack([lin % width + 0.5, lin // width + 0.5], axis=1).astype(np.float64)
-        p = clamp_to_triangles(p, corner_texel[face])
+        chunk = slice(c0, c0 + SAMPLE_CHUNK)
+        face = face_all[chunk]
+        p = texel_points(lin_all[chunk], width, face, border_all[chunk], corner_texel)
         X = np.einsum("nij,nj->ni", A[face], p) + b[face]
-        chosen = np.full(len(lin), -1, dtype=np.int32)
+        chosen = np.full(len(face), -1, dtype=np.int16)
         for k in range(candidates.view.shape[1]):
             cand = candidates.view[face, k]
             todo = np.flatnonzero((chosen < 0) & (cand >= 0))
@@ -326,14 +333,13 @@ def assign_views(face_map: np.ndarray, A, b, corner_texel: np.ndarray, candidate
                 chosen[sel[vis]] = v
                 if k > 0:
                     fallback += int(vis.sum())
-        view_of[c0:c0 + SAMPLE_CHUNK] = chosen
-    order = np.argsort(view_of, kind="stable")
-    view_sorted = view_of[order]
-    bounds = np.searchsorted(view_sorted, np.arange(-1, len(views) + 1))
+        view_of[chunk] = chosen
+    order = np.argsort(view_of, kind="stable")  # radix sort on int16
+    bounds = np.searchsorted(view_of[order], np.arange(-1, len(views) + 1))
     unseen = int(bounds[1] - bounds[0])
     keep = order[bounds[1]:]
-    bounds = bounds[1:] - bounds[1]
-    return _PageTexels(lin=lin_all[keep], face=face_all[keep], bounds=bounds, unseen=unseen), fallback
+    return _PageTexels(lin=lin_all[keep], face=face_all[keep], border=border_all[keep],
+                       bounds=bounds[1:] - bounds[1], unseen=unseen), fallback
 
 
 def bake(vertices: np.ndarray, faces: np.ndarray, atlas: Atlas, candidates: ViewCandidates,
@@ -344,20 +350,22 @@ def bake(vertices: np.ndarray, faces: np.ndarray, atlas: Atlas, candidates: View
     Args:
         vertices: (V, 3) scene frame; faces: (F, 3) the atlas's faces (same order as candidates).
     """
+    if len(views) > np.iinfo(np.int16).max:
+        raise FrontexError(f"{len(views)} photos: at most {np.iinfo(np.int16).max} are supported in one run.")
     A, b = face_affine_maps(vertices, faces, atlas.corner_texel)
     pages_texels = []
-    face_maps = []
     result = BakeResult(pages=[], texels_per_view=np.zeros(len(views), dtype=np.int64))
     for page_index, size in enumerate(atlas.page_sizes):
         on_page = np.flatnonzero(atlas.face_page == page_index)
-        face_map = rasterize_page(atlas.corner_texel[on_page], on_page.astype(np.int32), size)
-        texels, fallback = assign_views(face_map, A, b, atlas.corner_texel, candidates, views, depth_maps, depth_tolerance)
+        face_map, border_map = rasterize_page(atlas.corner_texel[on_page], on_page.astype(np.int32), size)
+        texels, fallback = assign_views(face_map, border_map, A, b, atlas.corner_texel, candidates, views,
+                                        depth_maps, depth_tolerance)
+        del face_map, border_map
         pages_texels.append(texels)
-        face_maps.append(face_map >= 0)
         result.texels_unseen += texels.unseen
         result.texels_fallback += fallback
-        log.info("page %d/%d: %dx%d texels, %d on charts, %d seen by no photo",
-                 page_index + 1, len(atlas.page_sizes), size[0], size[1], int((face_map >= 0).sum()), texels.unseen)
+        log.info("page %d/%d: %dx%d texels, %d on charts, %d seen by no photo", page_index + 1,
+                 len(atlas.page_sizes), size[0], size[1], len(texels.lin) + texels.unseen, texels.unseen)
     colours = [np.zeros((h, w, 3), dtype=np.float32) for (w, h) in atlas.page_sizes]
     painted = [np.zeros((h, w), dtype=bool) for (w, h) in atlas.page_sizes]
     for v, view in enumerate(views):
@@ -371,21 +379,19 @@ def bake(vertices: np.ndarray, faces: np.ndarray, atlas: Atlas, candidates: View
                 raise
             log.warning("skipping %s", exc)
             result.skipped_photos.append(view.name)
+            result.texels_unseen += n_texels
             continue
         log.info("photo %d/%d %s: painting %d texels", v + 1, len(views), view.name, n_texels)
         pyramid = build_pyramid(photo)
         H = face_homographies(view, A, b) if view.is_pinhole else None
         for page_index, texels in enumerate(pages_texels):
             width = atlas.page_sizes[page_index][0]
-            run = slice(texels.bounds[v], texels.bounds[v + 1])
-            for c0 in range(run.start, run.stop, SAMPLE_CHUNK):
-                c1 = min(c0 + SAMPLE_CHUNK, run.stop)
-                lin, face = texels.lin[c0:c1], texels.face[c0:c1]
-                p = np.stack([lin % width + 0.5, lin // width + 0.5], axis=1).astype(np.float64)
-                uv, foot = texel_to_photo(view, A, b, face, p, H, atlas.corner_texel)
-                rgb = sample_trilinear(pyramid, uv, foot)
-                flat_c = colours[page_index].reshape(-1, 3)
-                flat_c[lin] = rgb
+            for c0 in range(int(texels.bounds[v]), int(texels.bounds[v + 1]), SAMPLE_CHUNK):
+                chunk = slice(c0, min(c0 + SAMPLE_CHUNK, int(texels.bounds[v + 1])))
+                lin, face = texels.lin[chunk], texels.face[chunk]
+                p = texel_points(lin, width, face, texels.border[chunk], atlas.corner_texel)
+                uv, foot = texel_to_photo(view, A, b, face, p, H)
+                colours[page_index].reshape(-1, 3)[lin] = sample_trilinear(pyramid, uv, foot)
                 painted[page_index].reshape(-1)[lin] = True
         result.texels_per_view[v] = n_texels
         result.texels_painted += n_texels

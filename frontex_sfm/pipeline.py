@@ -26,6 +26,7 @@ from .view_selection import select_views
 from .visibility import RayCaster, render_depth
 
 MIN_SEEN_FRACTION = 0.05  # below this share of faces seen, the mesh is probably in another frame
+MIN_COVERAGE = 0.005  # ... or when it covers less than this share of every photo
 
 
 @dataclass
@@ -47,22 +48,64 @@ class Scene:
     notes: dict = field(default_factory=dict)
 
 
-def _check_photos(views: list[View], images_dir: Path | None, strict: bool, source: str) -> list[View]:
-    """Keep the views whose photo file exists; warn about (or, strict, refuse) the others."""
-    present = [v for v in views if v.image_path is not None and Path(v.image_path).is_file()]
-    missing = [v for v in views if v not in present]
-    if not present:
+def photo_problem(view: View) -> str | None:
+    """Why a view's photo cannot be used (missing, unreadable, wrong size), or None.
+
+    Reads the image header only (Pillow), so checking every photo before the run is cheap;
+    formats Pillow does not know are decoded with OpenCV instead. The size is the stored one
+    (EXIF orientation ignored, as COLMAP and :func:`frontex_sfm.baking.read_photo` do).
+    """
+    path = view.image_path
+    if path is None:
+        return "no photo file is known for it"
+    path = Path(path)
+    if not path.is_file():
+        return f"{path} not found" if not path.exists() else f"{path} is not a file"
+    try:
+        from PIL import Image, UnidentifiedImageError
+
+        with Image.open(path) as image:
+            width, height = image.size
+    except (UnidentifiedImageError, OSError, ValueError, SyntaxError):
+        import cv2
+
+        image = cv2.imread(str(path), cv2.IMREAD_COLOR | cv2.IMREAD_IGNORE_ORIENTATION)
+        if image is None:
+            return f"{path} could not be read as an image"
+        height, width = image.shape[:2]
+    if (width, height) != (view.width, view.height):
+        return (f"{path} is {width}x{height} pixels but its camera says {view.width}x{view.height} "
+                "(use the photos the cameras were computed from; for COLMAP's undistorted "
+                "workspace: dense/0/images)")
+    return None
+
+
+def _check_photos(views: list[View], images_dir: Path | None, strict: bool, source: str,
+                  notes: dict | None = None) -> list[View]:
+    """Keep the views whose photo exists, is readable and has its camera's size; warn about
+    (or, strict, refuse) the others. Done before the run, so view selection never chooses a
+    photo that baking then cannot read. Skipped photos go to ``notes["photos_skipped"]``."""
+    where = images_dir if images_dir is not None else "the paths recorded by frontex calibrate"
+    exists = [v.image_path is not None and Path(v.image_path).is_file() for v in views]
+    if not any(exists):
         example = views[0].name if views else "?"
         raise FrontexError(
             f"{source}: none of the {len(views)} photo names of the camera model (e.g. '{example}') "
-            f"matches a file in {images_dir}. Give the folder the photos were reconstructed from "
+            f"matches a file in {where}. Give the folder the photos were reconstructed from "
             "with --images (COLMAP image names are relative to it and may contain sub-folders).")
-    if missing:
-        names = ", ".join(v.name for v in missing[:5]) + (" ..." if len(missing) > 5 else "")
+    problems = {v.name: photo_problem(v) for v in views}
+    bad = [name for name, problem in problems.items() if problem is not None]
+    if bad:
+        lines = "; ".join(f"{name}: {problems[name]}" for name in bad[:5]) + (" ..." if len(bad) > 5 else "")
         if strict:
-            raise FrontexError(f"{len(missing)} photo(s) of {source} are missing in {images_dir}: {names}. "
-                               "Add them, or drop --strict to skip them.")
-        log.warning("skipping %d photo(s) missing in %s: %s", len(missing), images_dir, names)
+            raise FrontexError(f"{len(bad)} of the {len(views)} photo(s) of {source} cannot be used "
+                               f"({lines}). Fix or add them, or drop --strict to skip them.")
+        log.warning("skipping %d of %d photo(s) of %s: %s", len(bad), len(views), source, lines)
+        if notes is not None:
+            notes["photos_skipped"] = {name: problems[name] for name in bad}
+    present = [v for v in views if problems[v.name] is None]
+    if not present:
+        raise FrontexError(f"{source}: none of the {len(views)} photos can be used ({lines}).")
     return present
 
 
@@ -91,6 +134,7 @@ def load_scene(*, mesh: str | Path, colmap: str | Path | None = None, images: st
     from .cameras.colmap_source import load_colmap_views
     from .mesh.load import load_mesh
 
+    notes: dict = {}
     if views is None:
         if (colmap is None) == (cameras is None):
             raise FrontexError("give exactly one camera source: --colmap SPARSE_MODEL or "
@@ -104,8 +148,7 @@ def load_scene(*, mesh: str | Path, colmap: str | Path | None = None, images: st
             if not Path(images).is_dir():
                 raise InputFileError(images, "is not a folder.", "Give the folder that holds the photos.")
             views = load_colmap_views(source, images)
-        views = _check_photos(views, Path(images) if images else None, strict, str(source))
-    notes: dict = {}
+        views = _check_photos(views, Path(images) if images else None, strict, str(source), notes)
     if control is not None:
         model_dir = colmap if colmap is not None else cameras
         views, notes["check"] = _check_against_control(views, model_dir, control, check_options or CheckOptions())
@@ -137,12 +180,24 @@ def _calibrate_output_views(folder: Path) -> list[View]:
         data = json.loads(report.read_text())
         for photo in data.get("photos", []):
             if photo.get("image_path"):
-                paths[photo.get("name")] = Path(photo["image_path"])
+                paths[photo.get("name")] = _recorded_path(Path(photo["image_path"]), folder)
     for v in views:
         v.image_path = paths.get(v.name)
     if not any(p is not None for p in paths.values()):
         raise FrontexError(f"{folder}: calibrate output records no photo files; give the photos folder with --images.")
     return views
+
+
+def _recorded_path(path: Path, folder: Path) -> Path:
+    """A photo path recorded by ``frontex calibrate``. A relative one was relative to the
+    working folder of that run, which may not be this one: it is tried as given, then
+    relative to the calibrate output folder and its parent (where it usually sits)."""
+    if path.is_absolute() or path.is_file():
+        return path
+    for base in (folder, folder.parent):
+        if (base / path).is_file():
+            return base / path
+    return path
 
 
 def texture(scene: Scene, options: TextureOptions | None = None, **overrides) -> TexturedMesh:
@@ -187,13 +242,7 @@ def texture(scene: Scene, options: TextureOptions | None = None, **overrides) ->
                                   score=options.score, min_angle_cos=options.min_angle_cos,
                                   depth_tolerance=options.depth_tolerance)
         seen = candidates.best >= 0
-        if seen.mean() < MIN_SEEN_FRACTION:
-            msg = (f"only {int(seen.sum())} of {len(faces)} faces are seen by any photo: the mesh and the "
-                   "cameras are probably in different frames. Align them with control points "
-                   "(frontex check --colmap SPARSE --control FILE --write-aligned OUT).")
-            if not seen.any():
-                raise FrontexError(msg)
-            log.warning(msg)
+        _check_frame(seen, depth_maps, scene.mesh_path)
     with timer.stage("atlas"):
         if options.texel_size == "auto":
             texel_size = auto_texel_size(areas, candidates.pixels_per_unit[:, 0],
@@ -214,7 +263,7 @@ def texture(scene: Scene, options: TextureOptions | None = None, **overrides) ->
         "faces_textured": int(len(faces)),
         "mesh": summary,
         "photos": [v.name for v in views],
-        "photos_skipped": baked.skipped_photos,
+        "photos_skipped": sorted(scene.notes.get("photos_skipped", {})) + baked.skipped_photos,
         "charts": atlas.num_charts,
         "chart_strategy": atlas.strategy,
         "pages": len(atlas.page_sizes),
@@ -245,6 +294,27 @@ def texture(scene: Scene, options: TextureOptions | None = None, **overrides) ->
         source_vertex=atlas.vertex_source,
         report=report,
     )
+
+
+def _check_frame(seen: np.ndarray, depth_maps: list, mesh_path: Path | None) -> None:
+    """Stop when no photo sees the mesh; warn when the mesh is probably in another frame.
+
+    Two signs of a mesh in another frame or unit than the cameras: almost no face is seen, or
+    the mesh covers almost nothing of every photo (a mesh in millimetres for cameras in metres
+    is seen whole, as a speck). Coverage is the share of depth-map pixels that hit the mesh.
+    """
+    coverage = max(float(np.isfinite(d.depth).mean()) for d in depth_maps)
+    name = mesh_path or "the mesh"
+    fix = ("Check that the mesh was made from these cameras' reconstruction, or bring the cameras "
+           "into the mesh's frame with control points (frontex texture ... --control FILE "
+           "--align-to-control, or frontex check --colmap SPARSE --control FILE --write-aligned OUT).")
+    if not seen.any():
+        raise FrontexError(f"{name}: no photo sees any of its {len(seen)} faces: the mesh and the cameras "
+                           f"are probably in different frames. {fix}")
+    if seen.mean() < MIN_SEEN_FRACTION or coverage < MIN_COVERAGE:
+        log.warning("%s: only %d of %d faces are seen by any photo and the mesh covers at most %.2g%% of a "
+                    "photo: the mesh and the cameras are probably in different frames or units. %s",
+                    name, int(seen.sum()), len(seen), 100 * coverage, fix)
 
 
 def _view_per_face(n_faces: int, kept: np.ndarray, best: np.ndarray) -> list[int]:

@@ -16,21 +16,21 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
-import trimesh
 
 from .cameras.view import View, project_points
 
-try:  # Embree through embreex; trimesh's pure-Python caster is a fallback only.
-    from trimesh.ray.ray_pyembree import RayMeshIntersector as _Intersector
-except Exception:  # pragma: no cover - embreex missing
-    from trimesh.ray.ray_triangle import RayMeshIntersector as _Intersector
+from embreex import rtcore_scene
+from embreex.mesh_construction import TriangleMesh
 
 
 class RayCaster:
-    """Ray casting against the faces to texture.
+    """First-hit ray casting against the mesh with Embree (embreex, the engine behind trimesh's
+    RayMeshIntersector, called directly: trimesh's wrapper copies and rescales every batch,
+    which costs more than the casting itself).
 
     The mesh is shifted to its centroid first: Embree works in float32, and survey
-    coordinates (1e5-1e6 units) would otherwise lose the precision occlusion needs.
+    coordinates (1e5-1e6 units) would otherwise lose the precision occlusion needs. Hit
+    distances are recomputed in float64 on the hit triangle.
 
     Args:
         vertices: (V, 3) float64, scene frame.
@@ -38,27 +38,32 @@ class RayCaster:
     """
 
     def __init__(self, vertices: np.ndarray, faces: np.ndarray):
-        self.offset = np.asarray(vertices, dtype=np.float64).mean(axis=0)
-        local = np.asarray(vertices, dtype=np.float64) - self.offset
-        self.mesh = trimesh.Trimesh(local, np.asarray(faces), process=False, validate=False)
-        self._tri = local[np.asarray(faces)]
-        self._intersector = _Intersector(self.mesh)
+        vertices = np.asarray(vertices, dtype=np.float64)
+        faces = np.asarray(faces, dtype=np.int64)
+        self.offset = vertices.mean(axis=0)
+        local = vertices - self.offset
+        self._scene = rtcore_scene.EmbreeScene()
+        TriangleMesh(scene=self._scene, vertices=local.astype(np.float32), indices=faces.astype(np.int32))
+        tri = local[faces]
+        self._v0 = tri[:, 0]
+        self._n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
 
     def first_hit(self, origins: np.ndarray, directions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Cast rays ``origin + s * direction`` (scene frame, (N, 3) each).
+        """Cast rays ``origin + s * direction`` (scene frame, (N, 3) each, or one (3,) origin).
 
         Returns:
             face: (N,) int64 index of the first face hit, -1 for none.
             s: (N,) float64 ray parameter of the hit in units of ``direction`` (inf for none).
         """
-        origins = np.asarray(origins, dtype=np.float64) - self.offset
-        face = np.asarray(self._intersector.intersects_first(origins, directions), dtype=np.int64)
-        s = np.full(len(origins), np.inf)
-        hit = face >= 0
-        if hit.any():
-            tri = self._tri[face[hit]]
-            n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-            num = np.einsum("ij,ij->i", n, tri[:, 0] - origins[hit])
+        directions = np.asarray(directions, dtype=np.float64).reshape(-1, 3)
+        origins = np.broadcast_to(np.asarray(origins, dtype=np.float64) - self.offset, directions.shape)
+        face = np.asarray(self._scene.run(np.ascontiguousarray(origins, dtype=np.float32),
+                                          np.ascontiguousarray(directions, dtype=np.float32)), dtype=np.int64)
+        s = np.full(len(directions), np.inf)
+        hit = np.flatnonzero(face >= 0)
+        if len(hit):
+            n = self._n[face[hit]]
+            num = np.einsum("ij,ij->i", n, self._v0[face[hit]] - origins[hit])
             den = np.einsum("ij,ij->i", n, directions[hit])
             with np.errstate(divide="ignore", invalid="ignore"):
                 s[hit] = np.where(np.abs(den) > 0, num / den, np.inf)
@@ -98,8 +103,7 @@ def render_depth(caster: RayCaster, view: View, max_side: int = 1024) -> DepthMa
     dirs_cam = np.concatenate([normalized, np.ones((len(normalized), 1))], axis=1)[valid]
     dirs = dirs_cam @ view.R
     depth = np.full(h * w, np.inf)
-    origins = np.broadcast_to(view.center, dirs.shape)
-    _, s = caster.first_hit(np.ascontiguousarray(origins), np.ascontiguousarray(dirs))
+    _, s = caster.first_hit(view.center, dirs)
     depth[valid] = s
     depth = depth.reshape(h, w).astype(np.float32)
     near = cv2.erode(depth, np.ones((3, 3), np.uint8), borderType=cv2.BORDER_REPLICATE)

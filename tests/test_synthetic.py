@@ -6,6 +6,7 @@ test constructs itself.
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 import pytest
 import trimesh
@@ -145,8 +146,6 @@ def test_distorted_photo_undistorts_to_the_pinhole_photo(building_cv):
     # Compared after a 1 px Gaussian blur: at 320 x 240 the bricks alias, and the resampling
     # in undistort_photo would otherwise dominate. Correct distortion model: the undistorted
     # photo matches (measured 34.3 dB); ignoring distortion does not (27.1 dB).
-    import cv2
-
     def blur(x):
         return cv2.GaussianBlur(x, (0, 0), 1.0)
 
@@ -262,8 +261,6 @@ def test_photometric_change_and_transient_geometry(building):
 def test_psnr_and_ssim_sanity():
     rng = np.random.default_rng(3)
     base = rng.uniform(60, 190, (120, 160, 3))
-    import cv2
-
     img = np.rint(cv2.GaussianBlur(base, (0, 0), 2.0)).astype(np.uint8)
     assert psnr(img, img) == float("inf")
     assert ssim(img, img) == pytest.approx(1.0)
@@ -290,15 +287,13 @@ def test_psnr_and_ssim_sanity():
 # Workspace
 
 
-def test_workspace_sparse_layout_reloads(tmp_path, building):
+def test_workspace_sparse_layout_reloads(tmp_path):
     sc = building_scene(seed=0, n_views=4, width=W, height=H)
     for v in sc.views[:2]:
         v.name = "street/" + v.name  # names with a sub-folder
     root = write_colmap_workspace(sc, tmp_path / "ws", image_ext=".jpg", supersample=1)
     views = load_colmap_views(root / "sparse" / "0", root / "images")
     assert [v.name for v in views] == [v.name.replace(".png", ".jpg") for v in sc.views]
-    import cv2
-
     for v, orig in zip(views, sc.views):
         img = cv2.imread(str(v.image_path))
         assert img is not None and img.shape == (H, W, 3)
@@ -313,7 +308,7 @@ def test_workspace_sparse_layout_reloads(tmp_path, building):
     np.testing.assert_array_equal(mesh.faces, sc.faces)
 
 
-def test_workspace_dense_layout_is_undistorted(tmp_path, building_cv):
+def test_workspace_dense_layout_is_undistorted(tmp_path):
     sc = building_scene(seed=0, n_views=3, width=W, height=H, camera_model="OPENCV")
     root = write_colmap_workspace(sc, tmp_path / "ws", layout="dense", supersample=1)
     dense = root / "dense" / "0"
@@ -322,8 +317,6 @@ def test_workspace_dense_layout_is_undistorted(tmp_path, building_cv):
     assert all(v.image_path.exists() for v in views)
     assert (dense / "meshed-poisson.ply").exists()
     # The undistorted photo is the pinhole render of the same pose.
-    import cv2
-
     img = cv2.imread(str(views[0].image_path))[:, :, ::-1]
     ref, mask = render_photo(sc, _pinhole_view(sc.views[0]), 1)
     assert (img == ref).all()

@@ -181,8 +181,11 @@ def _messages(exc: ValidationError, model: type[BaseModel], locate) -> list[str]
 # Files
 
 
-def load_file(path: str | Path) -> list[LoadedJob]:
-    """Validate one YAML file; raise FrontexError listing every problem in it."""
+def load_file(path: str | Path, check_files: bool = True) -> list[LoadedJob]:
+    """Validate one YAML file; raise FrontexError listing every problem in it.
+
+    ``check_files=False`` checks only the keys and values (e.g. an example with placeholder paths).
+    """
     path = Path(path)
     doc = read_yaml(path)
     problems: list[str] = []
@@ -241,8 +244,10 @@ def load_file(path: str | Path) -> list[LoadedJob]:
             problems += _messages(exc, Job, locate)
             continue
         resolved = job.resolved(base)
-        problems += [m for m in _missing_inputs(resolved, locate)]
+        if check_files:
+            problems += _missing_inputs(resolved, locate)
         loaded.append(LoadedJob(resolved, path, prefix))
+    problems = list(dict.fromkeys(problems))  # a bad default is reported once, not once per job
     if problems:
         raise FrontexError(f"{path}: {len(problems)} problem(s); nothing was run.\n"
                            + "\n".join(f"  {path}{p}" for p in problems))
@@ -303,7 +308,7 @@ def validate_jobs(jobs: list[LoadedJob]) -> None:
                             "folder or empty it.")
         elif out.exists() and not out.is_dir():
             problems.append(f"{lj.location()}: output {out} is a file; expected a folder.")
-        for key, value in job.input_paths().items():
+        for key, value in _all_inputs(job).items():
             inside = _is_within(out, value)
             if _is_within(value, out) or (inside and key != "workspace"):
                 problems.append(f"{lj.location()}: output {out} overlaps the input {key} {value}; "
@@ -311,6 +316,21 @@ def validate_jobs(jobs: list[LoadedJob]) -> None:
     if problems:
         raise FrontexError(f"{len(problems)} problem(s) across the jobs; nothing was run.\n"
                            + "\n".join(f"  {p}" for p in problems))
+
+
+def _all_inputs(job: Job) -> dict[str, Path]:
+    """The job's input paths, with the parts found in a workspace (its photos, model and mesh)."""
+    paths = dict(job.input_paths())
+    if job.workspace is not None:
+        from ..commands.colmap import find_layout
+
+        try:
+            found = find_layout(job.workspace, job.layout, None, None, str(job.mesh) if job.mesh else None)
+        except FrontexError:
+            return paths
+        paths.update({"workspace photos": found.images, "workspace model": found.sparse,
+                      "workspace mesh": found.mesh})
+    return paths
 
 
 def _is_within(path: Path, folder: Path) -> bool:

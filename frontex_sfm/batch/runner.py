@@ -145,31 +145,45 @@ def is_up_to_date(job: Job) -> bool:
 # One job
 
 
-@contextmanager
-def _job_log(path: Path, name: str, level: int | None) -> Iterator[None]:
-    """Copy the frontex_sfm log into ``path`` and prefix console lines with the job name.
+class _Forward(logging.Handler):
+    """Passes records at or above ``level`` on to the parent logger's handlers (what
+    propagation did before the job's log lowered the logger's level)."""
 
-    ``level`` (worker processes): log at this level, console shows warnings only.
-    """
+    def __init__(self, logger: logging.Logger, level: int):
+        super().__init__(level)
+        self._parent = logger.parent
+
+    def emit(self, record: logging.LogRecord) -> None:
+        if self._parent is not None:
+            self._parent.handle(record)
+
+
+@contextmanager
+def _job_log(path: Path, name: str, worker: bool) -> Iterator[None]:
+    """Write the job's full log (INFO and up) to ``path``; console output stays as it was
+    configured, with lines prefixed by the job name (a worker process: warnings only)."""
     logger = logging.getLogger(LOGGER_NAME)
     prefix = logging.Formatter(f"[{name}] %(message)s")
+    console_level = max(logging.WARNING, logger.getEffectiveLevel()) if worker else logger.getEffectiveLevel()
     saved_level, saved_propagate = logger.level, logger.propagate
     consoles = [h for h in logger.handlers if getattr(h, "_frontex", False)]
-    saved = [(h, h.formatter) for h in consoles]
+    saved = [(h, h.formatter, h.level) for h in consoles]
     extra: list[logging.Handler] = []
-    if level is not None:
-        logger.setLevel(level)
-        if not consoles:
-            console = logging.StreamHandler(sys.stderr)
-            console.setLevel(logging.WARNING)
-            console.setFormatter(prefix)
-            extra.append(console)
-            logger.propagate = False
+    if worker and not consoles:
+        console = logging.StreamHandler(sys.stderr)
+        console.setFormatter(prefix)
+        consoles = [console]
+        extra.append(console)
+    elif logger.propagate:
+        extra.append(_Forward(logger, console_level))
     for h in consoles:
         h.setFormatter(prefix)
+        h.setLevel(max(h.level, console_level))
     file_handler = logging.FileHandler(path, encoding="utf-8")
     file_handler.setFormatter(logging.Formatter("%(asctime)s %(levelname)s %(message)s"))
     extra.append(file_handler)
+    logger.setLevel(min(logger.getEffectiveLevel(), logging.INFO))
+    logger.propagate = False
     for h in extra:
         logger.addHandler(h)
     try:
@@ -178,8 +192,9 @@ def _job_log(path: Path, name: str, level: int | None) -> Iterator[None]:
         for h in extra:
             logger.removeHandler(h)
             h.close()
-        for h, fmt in saved:
+        for h, fmt, level in saved:
             h.setFormatter(fmt)
+            h.setLevel(level)
         logger.setLevel(saved_level)
         logger.propagate = saved_propagate
 
@@ -259,13 +274,14 @@ def _execute(job: Job, work: Path) -> dict:
     return mesh.report
 
 
-def run_job(job: Job, force: bool = False, log_level: int | None = None) -> JobResult:
+def run_job(job: Job, force: bool = False, worker: bool = False) -> JobResult:
     """Run one job (paths absolute, name set: see :meth:`Job.resolved`); never raises for a
     failing job: the error is in the result. KeyboardInterrupt still stops it (leaving no output).
 
     Args:
         force: run even when the output is up to date.
-        log_level: for worker processes: the level of the job's log (console: warnings only).
+        worker: running in a worker process (parallel or Dask): the console shows only the
+            job's warnings, prefixed by its name; the full log is in OUTPUT/log.txt either way.
     """
     start = time.perf_counter()
     out = Path(job.output)
@@ -282,7 +298,7 @@ def run_job(job: Job, force: bool = False, log_level: int | None = None) -> JobR
         out.parent.mkdir(parents=True, exist_ok=True)
         _remove_stale(out)
         tmp = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.partial-"))
-        with _job_log(tmp / LOG_NAME, job.name, log_level):
+        with _job_log(tmp / LOG_NAME, job.name, worker):
             report = _execute(job, tmp)
         files = sorted(p.relative_to(tmp).as_posix() for p in tmp.rglob("*") if p.is_file())
         result = JobResult(job.name, "done", out, report.get("faces"), report.get("texel_size"),
@@ -413,7 +429,7 @@ def _run_processes(job_list: list[Job], force: bool, workers: int, finished) -> 
     log.info("running %d jobs in %d processes (each job's full log: OUTPUT/%s)", len(job_list), workers, LOG_NAME)
     ctx = multiprocessing.get_context("spawn")
     with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
-        futures = {pool.submit(run_job, job, force, logging.INFO): i for i, job in enumerate(job_list)}
+        futures = {pool.submit(run_job, job, force, True): i for i, job in enumerate(job_list)}
         for fut in as_completed(futures):
             i = futures[fut]
             try:
@@ -444,7 +460,7 @@ def _run_dask(job_list: list[Job], force: bool, scheduler: str | None, workers: 
     try:
         log.info("running %d jobs on the Dask cluster %s (%d workers)", len(job_list),
                  scheduler or "LocalCluster", len(client.scheduler_info().get("workers", {})))
-        futures = {client.submit(run_job, job, force, logging.INFO, pure=False,
+        futures = {client.submit(run_job, job, force, True, pure=False,
                                  key=f"frontex-{job.name}-{os.urandom(4).hex()}"): i
                    for i, job in enumerate(job_list)}
         for fut in dask_completed(list(futures)):

@@ -118,7 +118,7 @@ class TextureOptions(_Options):
                             "auto: xatlas up to xatlas_max_faces faces")
     xatlas_max_faces: PositiveInt = 50000
     visibility_resolution: PositiveInt = Field(
-        1600, description="long side, pixels, of the depth map ray cast per photo for occlusion")
+        1024, description="long side, pixels, of the depth map ray cast per photo for occlusion")
     depth_tolerance: PositiveFloat = Field(
         0.01, description="a point is hidden when something is nearer than (1 - this) x its depth")
     strict: bool = Field(False, description="fail on a missing or unreadable photo instead of skipping it")

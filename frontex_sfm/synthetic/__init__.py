@@ -3,7 +3,8 @@ casting, renderers to evaluate textured results from new viewpoints, and quality
 
 Used by the tests, the benchmarks and ``frontex demo``. Modules:
 
-* :mod:`.texture_fields` - procedural true textures (facade in per-face front frames; solid).
+* :mod:`.texture_fields` - procedural true textures (facade in per-face front frames; solid),
+  and :func:`bake_atlas` (the truth baked into an ideal atlas).
 * :mod:`.scenes` - scene builders returning :class:`SyntheticScene`.
 * :mod:`.render` - ray-cast photos (:func:`render_photo`), truth, textured-mesh and
   projective-baseline renders.
@@ -36,12 +37,12 @@ from .scenes import (
     look_at,
     occlusion_scene,
 )
-from .texture_fields import FaceFrames, FacadeTexture, SolidTexture, TextureField
+from .texture_fields import FaceFrames, FacadeTexture, SolidTexture, TextureField, bake_atlas
 from .workspace import undistort_photo, write_colmap_workspace, write_scene_mesh
 
 __all__ = [
     "DEFAULT_BACKGROUND", "FaceFrames", "FacadeTexture", "MeshCaster", "Photometric", "RayHits",
-    "SolidTexture", "SyntheticScene", "TextureField", "benchmark_scene", "bilinear", "building_scene",
+    "SolidTexture", "SyntheticScene", "TextureField", "bake_atlas", "benchmark_scene", "bilinear", "building_scene",
     "camera_rays", "cast_pixels", "curved_scene", "demo_scene", "look_at", "occlusion_scene",
     "pixel_samples", "psnr", "render_photo", "render_photos", "render_projective", "render_textured",
     "render_truth", "sharpness", "ssim", "undistort_photo", "write_colmap_workspace",

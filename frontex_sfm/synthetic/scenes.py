@@ -222,12 +222,10 @@ def building_scene(seed: int = 0, n_views: int = 10, width: int = 1600, height: 
            material=WALL, region=2, origin=(x1, y0, 0), group="facades")
     pm.add([(x0, y1, 0), (x0, y0, 0), (x0, y0, hw), (x0, 0, hr), (x0, y1, hw)], (-1, 0, 0),
            material=WALL, region=3, origin=(x0, y1, 0), group="facades")
-    slope = np.array([0.0, -(hr - hw), 4.0])
     pm.add([(x0, y0, hw), (x1, y0, hw), (x1, 0, hr), (x0, 0, hr)], (0, -3, 4),
            material=ROOF, region=4, origin=(x0, y0, hw), group="roof")
     pm.add([(x1, y1, hw), (x0, y1, hw), (x0, 0, hr), (x1, 0, hr)], (0, 3, 4),
            material=ROOF, region=5, origin=(x1, y1, hw), group="roof")
-    del slope
     pm.add([(x0, y0, 0), (x0, y1, 0), (x1, y1, 0), (x1, y0, 0)], (0, 0, -1),
            material=PLAIN, region=6, origin=None, group="bottom")
     # Annex against the south facade (no wall on its north side: it touches the house).
