@@ -75,11 +75,17 @@ def face_affine_maps(vertices: np.ndarray, faces: np.ndarray, corner_texel: np.n
     return A, b
 
 
-def face_homographies(view: View, A: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """(F, 3, 3) exact homographies texel -> photo pixel, ``K [R A | R b + t]`` (pinhole views)."""
+def face_homographies(view: View, A: np.ndarray, b: np.ndarray, faces: np.ndarray | None = None) -> np.ndarray:
+    """(F, 3, 3) exact homographies texel -> photo pixel, ``K [R A | R b + t]`` (pinhole views).
+
+    With ``faces`` (bool (F,) or indices), only those rows are computed (the others are zero).
+    """
     K, R, t = view.K, view.R, view.t
-    M = np.concatenate([R @ A, (b @ R.T + t)[:, :, None]], axis=2)  # (F, 3, 3)
-    return K @ M
+    H = np.zeros((len(A), 3, 3))
+    sel = slice(None) if faces is None else faces
+    M = np.concatenate([R @ A[sel], (b[sel] @ R.T + t)[:, :, None]], axis=2)
+    H[sel] = K @ M
+    return H
 
 
 def rasterize_page(corner_texel: np.ndarray, face_ids: np.ndarray, size: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
@@ -103,20 +109,19 @@ def rasterize_page(corner_texel: np.ndarray, face_ids: np.ndarray, size: tuple[i
     face_map = np.full(width * height, -1, dtype=np.int32)
     border_face = np.full(width * height, -1, dtype=np.int32)
     p = corner_texel.astype(np.float64)
-    lo = np.clip(np.floor(p.min(axis=1) - 1.0).astype(np.int64), 0, [width, height])
-    hi = np.clip(np.ceil(p.max(axis=1) + 1.0).astype(np.int64), 0, [width, height])
+    # Texel squares [i, i+1) that meet the triangle's bounding box.
+    lo = np.clip(np.floor(p.min(axis=1)).astype(np.int64), 0, [width, height])
+    hi = np.clip(np.ceil(p.max(axis=1)).astype(np.int64), 0, [width, height])
     nx, ny = np.maximum(hi[:, 0] - lo[:, 0], 0), np.maximum(hi[:, 1] - lo[:, 1], 0)
     count = nx * ny
-    e = [p[:, 1] - p[:, 0], p[:, 2] - p[:, 1], p[:, 0] - p[:, 2]]
-    orient = np.sign(e[0][:, 0] * (-e[2][:, 1]) - e[0][:, 1] * (-e[2][:, 0]))
-    # Inward unit normals of the three edges, and the margin by which a unit square centred
-    # at a texel centre reaches past an edge.
-    normals, margins = [], []
-    for k in range(3):
-        n = np.stack([-e[k][:, 1], e[k][:, 0]], axis=1) * orient[:, None]
-        n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
-        normals.append(n.astype(np.float32))
-        margins.append((0.5 * np.abs(n).sum(axis=1)).astype(np.float32))
+    # Edge k as a signed distance d_k(x, y) = a x + b y + c, positive inside, and the margin m_k
+    # by which a texel's square reaches past the edge: per face (F, 3, 4) = [a, b, c, m].
+    e = np.stack([p[:, 1] - p[:, 0], p[:, 2] - p[:, 1], p[:, 0] - p[:, 2]], axis=1)  # (F, 3, 2)
+    orient = np.sign(e[:, 0, 0] * e[:, 2, 1] - e[:, 0, 1] * e[:, 2, 0])  # -cross(e0, -e2)
+    n = np.stack([-e[:, :, 1], e[:, :, 0]], axis=2) * -orient[:, None, None]
+    n /= np.maximum(np.linalg.norm(n, axis=2, keepdims=True), 1e-12)
+    c = -np.einsum("fkd,fkd->fk", n, p)
+    coef = np.concatenate([n, c[:, :, None], 0.5 * np.abs(n).sum(axis=2, keepdims=True)], axis=2).astype(np.float32)
     starts = np.concatenate([[0], np.cumsum(count)])
     f0 = 0
     while f0 < len(p):
@@ -124,19 +129,17 @@ def rasterize_page(corner_texel: np.ndarray, face_ids: np.ndarray, size: tuple[i
         idx = np.arange(f0, f1)
         cnt = count[idx]
         face = np.repeat(idx, cnt)
-        local = np.arange(int(cnt.sum())) - np.repeat(starts[idx] - starts[f0], cnt)
-        row_len = np.maximum(nx[face], 1)
-        ix = lo[face, 0] + local % row_len
-        iy = lo[face, 1] + local // row_len
-        cx, cy = (ix + 0.5).astype(np.float32), (iy + 0.5).astype(np.float32)
-        inside = np.ones(len(face), dtype=bool)
-        touch = np.ones(len(face), dtype=bool)
-        for k in range(3):
-            pk = p[face, k].astype(np.float32)
-            d = (cx - pk[:, 0]) * normals[k][face, 0] + (cy - pk[:, 1]) * normals[k][face, 1]
-            inside &= d >= 0
-            touch &= d >= -margins[k][face]
-        lin = iy * width + ix
+        local = (np.arange(int(cnt.sum())) - np.repeat(starts[idx] - starts[f0], cnt)).astype(np.int32)
+        row_len = np.repeat(np.maximum(nx[idx], 1).astype(np.int32), cnt)
+        iy, ix = np.divmod(local, row_len)
+        ix += np.repeat(lo[idx, 0].astype(np.int32), cnt)
+        iy += np.repeat(lo[idx, 1].astype(np.int32), cnt)
+        cx, cy = ix + np.float32(0.5), iy + np.float32(0.5)
+        k = coef[face]  # (N, 3, 4)
+        d = k[:, :, 0] * cx[:, None] + k[:, :, 1] * cy[:, None] + k[:, :, 2]
+        inside = (d >= 0).all(axis=1)
+        touch = (d >= -k[:, :, 3]).all(axis=1)
+        lin = iy.astype(np.int64) * width + ix
         face_map[lin[inside]] = face_ids[face[inside]]
         edge = touch & ~inside
         border_face[lin[edge]] = face_ids[face[edge]]
@@ -383,7 +386,7 @@ def bake(vertices: np.ndarray, faces: np.ndarray, atlas: Atlas, candidates: View
             continue
         log.info("photo %d/%d %s: painting %d texels", v + 1, len(views), view.name, n_texels)
         pyramid = build_pyramid(photo)
-        H = face_homographies(view, A, b) if view.is_pinhole else None
+        H = face_homographies(view, A, b, (candidates.view == v).any(axis=1)) if view.is_pinhole else None
         for page_index, texels in enumerate(pages_texels):
             width = atlas.page_sizes[page_index][0]
             for c0 in range(int(texels.bounds[v]), int(texels.bounds[v + 1]), SAMPLE_CHUNK):

@@ -52,6 +52,9 @@ class ViewCandidates:
         return self.view[:, 0]
 
 
+SMALL_FACE_PX = 64.0  # faces smaller than this in a photo are tested for visibility at their centroid only
+
+
 def score_faces(
     view: View,
     depth_map: DepthMap,
@@ -75,30 +78,42 @@ def score_faces(
     n_faces = len(faces)
     out_score = np.zeros(n_faces, dtype=np.float32)
     out_ppu = np.zeros(n_faces, dtype=np.float32)
-    tri = vertices[faces]
-    centroid = tri.mean(axis=1)
+    # Every vertex projected once (not once per face corner).
+    uv_vert, front_vert = project_points(view, vertices)
+    with np.errstate(invalid="ignore"):
+        in_image = front_vert & (uv_vert[:, 0] >= 0) & (uv_vert[:, 0] < view.width) \
+            & (uv_vert[:, 1] >= 0) & (uv_vert[:, 1] < view.height)
+    centroid = vertices[faces].mean(axis=1)
     to_cam = view.center - centroid
     dist = np.linalg.norm(to_cam, axis=1)
     cos = np.einsum("ij,ij->i", normals, to_cam) / np.maximum(dist, 1e-300)
-    # Cheap culling first: facing the camera and centroid in front of it.
+    # Cheap culling first: facing the camera, in front of it, a corner inside the photo (or a
+    # face so large it spans the photo: then its centroid decides).
     z_centroid = centroid @ view.R[2] + view.t[2]
-    cand = np.flatnonzero((cos > min_angle_cos) & (z_centroid > 0))
+    cand = np.flatnonzero((cos > min_angle_cos) & (z_centroid > 0) & front_vert[faces].all(axis=1))
     if len(cand) == 0:
         return out_score, out_ppu
-    t = tri[cand]
-    uv_c, front_c = project_points(view, centroid[cand])
+    uv_c, _ = project_points(view, centroid[cand])
     with np.errstate(invalid="ignore"):
-        inside_c = (front_c & (uv_c[:, 0] >= 0) & (uv_c[:, 0] < view.width)
-                    & (uv_c[:, 1] >= 0) & (uv_c[:, 1] < view.height))
-    samples = np.einsum("sk,fkd->fsd", FACE_SAMPLES, t).reshape(-1, 3)
-    visible, _ = points_visible(view, depth_map, samples, depth_tolerance)
-    seen_fraction = visible.reshape(len(cand), len(FACE_SAMPLES)).mean(axis=1)
-    uv_v, front_v = project_points(view, t.reshape(-1, 3))
-    uv_v = uv_v.reshape(-1, 3, 2)
+        inside_c = (uv_c[:, 0] >= 0) & (uv_c[:, 0] < view.width) & (uv_c[:, 1] >= 0) & (uv_c[:, 1] < view.height)
+    near_image = in_image[faces[cand]].any(axis=1) | inside_c
+    cand, uv_c, inside_c = cand[near_image], uv_c[near_image], inside_c[near_image]
+    uv_v = uv_vert[faces[cand]]
     e1 = uv_v[:, 1] - uv_v[:, 0]
     e2 = uv_v[:, 2] - uv_v[:, 0]
     area_px = 0.5 * np.abs(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0])
-    area_px = np.where(front_v.reshape(-1, 3).all(axis=1) & np.isfinite(area_px), area_px, 0.0)
+    area_px = np.where(np.isfinite(area_px), area_px, 0.0)
+    # Seen fraction: small faces at their centroid, larger ones at FACE_SAMPLES.
+    seen_fraction = np.zeros(len(cand))
+    small = area_px < SMALL_FACE_PX
+    if small.any():
+        vis, _ = points_visible(view, depth_map, centroid[cand[small]], depth_tolerance, uv=uv_c[small])
+        seen_fraction[small] = vis
+    large = np.flatnonzero(~small)
+    if len(large):
+        samples = np.einsum("sk,fkd->fsd", FACE_SAMPLES, vertices[faces[cand[large]]]).reshape(-1, 3)
+        vis, _ = points_visible(view, depth_map, samples, depth_tolerance)
+        seen_fraction[large] = vis.reshape(len(large), len(FACE_SAMPLES)).mean(axis=1)
     s = area_px * seen_fraction
     if score in ("area_angle", "area_angle_border"):
         s = s * cos[cand]
@@ -106,7 +121,6 @@ def score_faces(
         margin = 0.05 * min(view.width, view.height)
         d_border = np.minimum.reduce([uv_c[:, 0], view.width - uv_c[:, 0], uv_c[:, 1], view.height - uv_c[:, 1]])
         s = s * np.clip(np.nan_to_num(d_border) / margin, 0.0, 1.0)
-    s = np.where(inside_c | (seen_fraction > 0), s, 0.0)
     out_score[cand] = s
     out_ppu[cand] = np.sqrt(area_px / np.maximum(areas[cand], 1e-300))
     return out_score, out_ppu

@@ -231,3 +231,43 @@ def test_dense_curved_object(tmp_path_factory, strategy):
     print(f"curved object, {strategy}: {mesh.report['charts']} charts, PSNR/SSIM {values}")
     assert min(v[0] for v in values) > 36.0
     assert min(v[1] for v in values) > 0.97
+
+
+def test_several_pages_and_exports_of_a_real_run(oblique_building, tmp_path):
+    """A small page size forces several pages; the model still renders right, every format
+    reloads with the input geometry, and the GLB passes the Khronos glTF-Validator."""
+    import os
+
+    import gltf_validator
+    import trimesh
+
+    from frontex_sfm.mesh.wrl import read_wrl
+
+    scene, loaded, _, _ = oblique_building
+    mesh = texture(loaded, max_page_size=512, texel_size=0.04)
+    assert mesh.num_pages >= 2
+    assert all(p.shape[0] <= 512 and p.shape[1] <= 512 for p in mesh.pages)
+    view = _eval_view([16.0, 14.0, 6.0], [0.0, -1.0, 3.5])
+    truth, _ = render_truth(scene, view, supersample=2)
+    ours, m = _render_result(mesh, view)
+    seen = np.flatnonzero(np.asarray(mesh.report["view_per_face"]) >= 0)
+    assert psnr(ours, truth, m & _face_mask(scene, view, seen)) > 20.0
+    files = {fmt: mesh.save(tmp_path / f"model.{fmt}")[0] for fmt in ("glb", "obj", "wrl")}
+    glb = trimesh.load(files["glb"], force="mesh", process=False)
+    def rows(v):
+        return np.unique(np.round(np.asarray(v, dtype=np.float64), 4), axis=0)
+
+    np.testing.assert_array_equal(rows(glb.vertices), rows(mesh.vertices))
+    assert len(glb.faces) == len(mesh.faces)
+    obj = trimesh.load(files["obj"], force="mesh", process=False)
+    assert len(obj.faces) == len(mesh.faces)
+    wrl = read_wrl(files["wrl"])
+    np.testing.assert_array_equal(rows(wrl.vertices), rows(mesh.vertices))
+    assert len(wrl.faces) == len(mesh.faces)
+    missing = gltf_validator.validator_missing()
+    if missing:
+        if os.environ.get("CI"):
+            pytest.fail(f"CI must run the Khronos glTF-Validator: {missing}")
+        pytest.skip(missing)
+    report = gltf_validator.validate(files["glb"])
+    assert report["issues"]["numErrors"] == 0, gltf_validator.error_messages(report)

@@ -73,12 +73,24 @@ def check_mesh(vertices: np.ndarray, faces: np.ndarray, source: str = "mesh") ->
     keep = ~nan & ~degenerate
     # Duplicates: the same three vertices in any order; the first occurrence is kept.
     sorted_faces = np.sort(faces, axis=1)
-    _, first = np.unique(sorted_faces, axis=0, return_index=True)
+    _, first = np.unique(_row_keys(sorted_faces, len(vertices)), return_index=True)
     is_first = np.zeros(len(faces), dtype=bool)
     is_first[first] = True
     duplicate = keep & ~is_first
     keep &= is_first
     edges = np.sort(faces[keep][:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
-    _, counts = np.unique(edges, axis=0, return_counts=True)
+    _, counts = np.unique(_row_keys(edges, len(vertices)), return_counts=True)
     return MeshCheck(keep=keep, nan_faces=int(nan.sum()), degenerate_faces=int(degenerate.sum()),
                      duplicate_faces=int(duplicate.sum()), non_manifold_edges=int((counts > 2).sum()))
+
+
+def _row_keys(rows: np.ndarray, n: int) -> np.ndarray:
+    """One sortable key per row of small non-negative ints (< n): an int64 when the rows fit
+    (1-D unique is several times faster than unique over rows), else a structured view."""
+    rows = np.ascontiguousarray(rows, dtype=np.int64)
+    if float(n) ** rows.shape[1] < 2.0 ** 62:
+        key = np.zeros(len(rows), dtype=np.int64)
+        for k in range(rows.shape[1]):
+            key = key * n + rows[:, k]
+        return key
+    return rows.view([("", np.int64)] * rows.shape[1]).ravel()
