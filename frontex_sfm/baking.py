@@ -122,28 +122,33 @@ def rasterize_page(corner_texel: np.ndarray, face_ids: np.ndarray, size: tuple[i
     n /= np.maximum(np.linalg.norm(n, axis=2, keepdims=True), 1e-12)
     c = -np.einsum("fkd,fkd->fk", n, p)
     coef = np.concatenate([n, c[:, :, None], 0.5 * np.abs(n).sum(axis=2, keepdims=True)], axis=2).astype(np.float32)
-    starts = np.concatenate([[0], np.cumsum(count)])
-    f0 = 0
-    while f0 < len(p):
-        f1 = max(int(np.searchsorted(starts, starts[f0] + RASTER_CHUNK, side="right")) - 1, f0 + 1)
-        idx = np.arange(f0, f1)
-        cnt = count[idx]
-        face = np.repeat(idx, cnt)
-        local = (np.arange(int(cnt.sum())) - np.repeat(starts[idx] - starts[f0], cnt)).astype(np.int32)
-        row_len = np.repeat(np.maximum(nx[idx], 1).astype(np.int32), cnt)
-        iy, ix = np.divmod(local, row_len)
-        ix += np.repeat(lo[idx, 0].astype(np.int32), cnt)
-        iy += np.repeat(lo[idx, 1].astype(np.int32), cnt)
-        cx, cy = ix + np.float32(0.5), iy + np.float32(0.5)
-        k = coef[face]  # (N, 3, 4)
-        d = k[:, :, 0] * cx[:, None] + k[:, :, 1] * cy[:, None] + k[:, :, 2]
-        inside = (d >= 0).all(axis=1)
-        touch = (d >= -k[:, :, 3]).all(axis=1)
-        lin = iy.astype(np.int64) * width + ix
-        face_map[lin[inside]] = face_ids[face[inside]]
-        edge = touch & ~inside
-        border_face[lin[edge]] = face_ids[face[edge]]
-        f0 = f1
+    # Faces grouped by the size of their texel bounding box: each group is one broadcast over
+    # (faces, rows, columns), with no per-texel gathers.
+    size_key = nx * (int(ny.max(initial=0)) + 1) + ny
+    order = np.argsort(size_key, kind="stable")
+    bounds = np.flatnonzero(np.diff(size_key[order])) + 1
+    for group in np.split(order, bounds):
+        gx, gy = int(nx[group[0]]), int(ny[group[0]])
+        if gx == 0 or gy == 0:
+            continue
+        per_chunk = max(1, RASTER_CHUNK // (gx * gy))
+        for g0 in range(0, len(group), per_chunk):
+            idx = group[g0:g0 + per_chunk]
+            ix = lo[idx, 0][:, None, None] + np.arange(gx, dtype=np.int64)[None, None, :]  # (n, 1, gx)
+            iy = lo[idx, 1][:, None, None] + np.arange(gy, dtype=np.int64)[None, :, None]  # (n, gy, 1)
+            cx, cy = (ix + 0.5).astype(np.float32), (iy + 0.5).astype(np.float32)
+            k = coef[idx][:, :, None, None, :]  # (n, 3, 1, 1, 4)
+            inside = np.ones((len(idx), gy, gx), dtype=bool)
+            touch = np.ones((len(idx), gy, gx), dtype=bool)
+            for e_k in range(3):
+                d = k[:, e_k, ..., 0] * cx + k[:, e_k, ..., 1] * cy + k[:, e_k, ..., 2]
+                inside &= d >= 0
+                touch &= d >= -k[:, e_k, ..., 3]
+            lin = iy * width + ix  # (n, gy, gx)
+            fid = np.broadcast_to(face_ids[idx][:, None, None], lin.shape)
+            face_map[lin[inside]] = fid[inside]
+            edge = touch & ~inside
+            border_face[lin[edge]] = fid[edge]
     border = (face_map < 0) & (border_face >= 0)
     face_map[border] = border_face[border]
     return face_map.reshape(height, width), border.reshape(height, width)

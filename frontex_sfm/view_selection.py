@@ -144,16 +144,20 @@ def select_views(
     top_view = np.full((n_faces, k), -1, dtype=np.int32)
     top_score = np.zeros((n_faces, k), dtype=np.float32)
     top_ppu = np.zeros((n_faces, k), dtype=np.float32)
-    rows = np.arange(n_faces)[:, None]
+    cols = np.arange(k)[None, :]
     for index, (view, depth_map) in enumerate(zip(views, depth_maps)):
         s, ppu = score_faces(view, depth_map, vertices, faces, normals, areas,
                              score=score, min_angle_cos=min_angle_cos, depth_tolerance=depth_tolerance)
         log.debug("view selection: %s scores %d faces", view.name, int((s > 0).sum()))
-        all_view = np.concatenate([top_view, np.where(s > 0, index, -1).astype(np.int32)[:, None]], axis=1)
-        all_score = np.concatenate([top_score, s[:, None]], axis=1)
-        all_ppu = np.concatenate([top_ppu, ppu[:, None]], axis=1)
-        # Stable sort on -score: ties keep the earlier photo, so the result is deterministic.
-        order = np.argsort(-all_score, axis=1, kind="stable")[:, :k]
-        top_view, top_score, top_ppu = all_view[rows, order], all_score[rows, order], all_ppu[rows, order]
+        # Insert the new score into the rows it enters; ties keep the earlier photo (deterministic).
+        rows = np.flatnonzero(s > top_score[:, -1])
+        if len(rows) == 0:
+            continue
+        new_s = s[rows][:, None]
+        pos = (top_score[rows] >= new_s).sum(axis=1)[:, None]
+        prev = np.maximum(cols - 1, 0)
+        for table, value in ((top_view, index), (top_ppu, ppu[rows][:, None]), (top_score, new_s)):
+            old = table[rows]
+            table[rows] = np.where(cols < pos, old, np.where(cols == pos, value, old[:, prev[0]]))
     top_view[top_score <= 0] = -1
     return ViewCandidates(view=top_view, score=top_score, pixels_per_unit=top_ppu)

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from .cameras.view import View, project_points
+from .cameras.view import View, cam_to_img, world_to_cam
 
 from embreex import rtcore_scene
 from embreex.mesh_construction import TriangleMesh
@@ -127,9 +127,12 @@ def points_visible(
         uv: (N, 2) pixel coordinates in the photo (NaN behind the camera).
     """
     points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-    z = (points @ view.R[2] + view.t[2])
     if uv is None:
-        uv, _ = project_points(view, points)
+        cam = world_to_cam(view, points)
+        z = cam[:, 2]
+        uv, _ = cam_to_img(view.camera, cam)
+    else:
+        z = points @ view.R[2] + view.t[2]
     h, w = depth_map.depth.shape
     with np.errstate(invalid="ignore"):
         inside = (z > 0) & (uv[:, 0] >= 0) & (uv[:, 0] < view.width) & (uv[:, 1] >= 0) & (uv[:, 1] < view.height)

@@ -1,0 +1,135 @@
+"""Unit tests of the baking stage against constructed ground truth."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from frontex_sfm.baking import (
+    build_pyramid,
+    clamp_to_triangles,
+    face_affine_maps,
+    face_homographies,
+    fill_empty,
+    rasterize_page,
+    sample_trilinear,
+    texel_to_photo,
+)
+from frontex_sfm.cameras.view import make_view, project_points
+from frontex_sfm.synthetic import look_at
+
+
+def _grid_triangles(n=6, size=60.0, offset=2.0):
+    """A square of n x n cells, two triangles each, in texel coordinates (F, 3, 2)."""
+    step = size / n
+    tris = []
+    for i in range(n):
+        for j in range(n):
+            a = np.array([offset + i * step, offset + j * step])
+            b, c, d = a + [step, 0], a + [step, step], a + [0, step]
+            tris += [[a, b, c], [a, c, d]]
+    return np.array(tris)
+
+
+def _inside(p, tri):
+    e = [tri[1] - tri[0], tri[2] - tri[1], tri[0] - tri[2]]
+    d = [p - tri[k] for k in range(3)]
+    s = [e[k][0] * d[k][1] - e[k][1] * d[k][0] for k in range(3)]
+    return all(v >= -1e-9 for v in s) or all(v <= 1e-9 for v in s)
+
+
+def test_rasterize_assigns_every_inside_texel_and_flags_the_border():
+    rng = np.random.default_rng(0)
+    tris = _grid_triangles() + rng.uniform(-0.3, 0.3, (1, 1, 2))
+    face_map, border = rasterize_page(tris, np.arange(len(tris), dtype=np.int32), (64, 64))
+    ys, xs = np.mgrid[0:64, 0:64]
+    centres = np.stack([xs.ravel() + 0.5, ys.ravel() + 0.5], axis=1)
+    ok = 0
+    for (x, y), f, b in zip(centres, face_map.ravel(), border.ravel()):
+        if f >= 0 and not b:
+            assert _inside(np.array([x, y]), tris[f])
+            ok += 1
+    # All texels whose centre is in the square are interior texels of some face.
+    lo, hi = tris.reshape(-1, 2).min(axis=0), tris.reshape(-1, 2).max(axis=0)
+    in_square = ((centres > lo) & (centres < hi)).all(axis=1)
+    assert ok == in_square.sum()
+    assert (face_map.ravel()[in_square] >= 0).all() and not border.ravel()[in_square].any()
+    # Texels whose square overlaps the square's edge are border texels (conservative), farther
+    # ones are empty.
+    ring = ((centres > lo - 0.45) & (centres < hi + 0.45)).all(axis=1) & ~in_square
+    assert ring.sum() > 100 and border.ravel()[ring].all()
+    far = ~((centres > lo - 0.55) & (centres < hi + 0.55)).all(axis=1)
+    assert (face_map.ravel()[far] < 0).all()
+
+
+def test_clamp_to_triangles():
+    tri = np.array([[[0.0, 0.0], [10.0, 0.0], [0.0, 10.0]]])
+    inside = np.array([[2.0, 3.0]])
+    np.testing.assert_allclose(clamp_to_triangles(inside, tri), inside)
+    out = clamp_to_triangles(np.array([[-1.0, 4.0], [6.0, 6.0], [12.0, -1.0]]), np.repeat(tri, 3, axis=0))
+    for p in out:
+        assert _inside(p, tri[0])
+
+
+def _face_and_view(model="PINHOLE", params=None):
+    R, t = look_at(np.array([1.0, -8.0, 2.0]), np.array([0.0, 0.0, 1.0]))
+    params = params or [800.0, 800.0, 320.0, 240.0]
+    view = make_view("v", model, 640, 480, params, R, t)
+    X = np.array([[[-1.0, 0.0, 0.0], [2.0, 0.0, 0.5], [0.0, 0.3, 2.5]]])
+    corner = np.array([[[10.0, 50.0], [70.0, 40.0], [20.0, 5.0]]])
+    return view, X, corner
+
+
+def test_homography_equals_projection_of_the_texel_point():
+    view, X, corner = _face_and_view()
+    vertices, faces = X[0], np.array([[0, 1, 2]])
+    A, b = face_affine_maps(vertices, faces, corner)
+    np.testing.assert_allclose(np.einsum("fij,fj->fi", A, corner[:, 1]) + b, X[:, 1], atol=1e-12)
+    rng = np.random.default_rng(1)
+    p = rng.uniform(5, 60, (500, 2))
+    face = np.zeros(500, dtype=np.int64)
+    uv_h, foot_h = texel_to_photo(view, A, b, face, p, face_homographies(view, A, b))
+    uv_3d, foot_3d = texel_to_photo(view, A, b, face, p, None)
+    truth, _ = project_points(view, np.einsum("ij,nj->ni", A[0], p) + b[0])
+    np.testing.assert_allclose(uv_h, truth, atol=1e-9)
+    np.testing.assert_allclose(uv_3d, truth, atol=1e-9)
+    np.testing.assert_allclose(foot_h, foot_3d, rtol=0.02)
+
+
+def test_distorted_texels_follow_the_camera_model():
+    view, X, corner = _face_and_view("OPENCV", [800.0, 800.0, 320.0, 240.0, -0.2, 0.05, 0.001, -0.001])
+    A, b = face_affine_maps(X[0], np.array([[0, 1, 2]]), corner)
+    p = np.random.default_rng(2).uniform(5, 60, (200, 2))
+    uv, _ = texel_to_photo(view, A, b, np.zeros(200, dtype=np.int64), p, None)
+    Xc = (np.einsum("ij,nj->ni", A[0], p) + b[0]) @ view.R.T + view.t
+    np.testing.assert_allclose(uv, view.camera.img_from_cam(Xc), atol=1e-9)
+    pinhole = make_view("p", "PINHOLE", 640, 480, [800.0, 800.0, 320.0, 240.0], view.R, view.t)
+    uv_pin, _ = texel_to_photo(pinhole, A, b, np.zeros(200, dtype=np.int64), p, None)
+    assert np.abs(uv - uv_pin).max() > 1.0  # the distortion is real, and it is applied
+
+
+def test_trilinear_sampling_is_exact_on_ramps_and_averages_fine_detail():
+    h, w = 256, 256
+    yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
+    ramp = np.stack([xx * 0.5, yy * 0.5, np.full_like(xx, 100)], axis=2).astype(np.uint8)
+    uv = np.array([[20.5, 30.5], [100.25, 17.75], [200.0, 200.0]])
+    col = sample_trilinear(build_pyramid(ramp), uv, np.ones(3))
+    np.testing.assert_allclose(col[:, 0], np.floor((uv[:, 0] - 0.5) * 0.5), atol=1.0)
+    checker = (((xx.astype(int) + yy.astype(int)) % 2) * 255).astype(np.uint8)
+    checker = np.repeat(checker[:, :, None], 3, axis=2)
+    pts = np.random.default_rng(3).uniform(40, 200, (300, 2))
+    point = sample_trilinear(build_pyramid(checker), pts + 0.0, np.full(300, 1e-3))
+    filtered = sample_trilinear(build_pyramid(checker), pts, np.full(300, 8.0))
+    assert np.abs(filtered - 127.5).max() < 8.0  # a texel covering 8 pixels sees their mean
+    assert np.abs(point - 127.5).mean() > 20.0  # point sampling would alias
+
+
+def test_fill_empty_fills_gutters_from_the_charts():
+    page = np.zeros((32, 32, 3), dtype=np.float32)
+    painted = np.zeros((32, 32), dtype=bool)
+    page[8:16, 8:16] = [200, 50, 10]
+    painted[8:16, 8:16] = True
+    out = fill_empty(page, painted, gutter=4)
+    assert np.isfinite(out).all()
+    np.testing.assert_allclose(out[4:20, 4:20], np.broadcast_to([200, 50, 10], (16, 16, 3)), atol=1e-3)
+    np.testing.assert_allclose(out[8:16, 8:16], page[8:16, 8:16])
