@@ -49,7 +49,7 @@ def make_workspace(name: str, root: Path, n_views: int) -> Path:
 
 def run_texturing(ws: Path, extra: list[str]) -> dict:
     out = Path(tempfile.mkdtemp(prefix="frontex_bench_"))
-    cmd = [sys.executable, "-m", "frontex_sfm", "colmap", str(ws), "-o", str(out), "-q", *extra]
+    cmd = [sys.executable, "-m", "frontex_sfm", "colmap", str(ws), "-o", str(out), "-q", "--timings", *extra]
     before = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
     t0 = time.perf_counter()
     subprocess.run(cmd, check=True)

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import tempfile
 import time
 from dataclasses import dataclass, field
@@ -221,6 +222,11 @@ def texture(scene: Scene, options: TextureOptions | None = None, **overrides) ->
     vertices = np.asarray(scene.vertices, dtype=np.float64)
     with timer.stage("mesh check"):
         mesh_check = check_mesh(vertices, scene.faces, str(scene.mesh_path or "mesh"))
+        finite = np.isfinite(vertices).all(axis=1)
+        if not finite.all() and finite.any():
+            # Only faces without them are textured, but whole-array steps (the ray caster's
+            # centring, bounds) would turn NaN: park them on the mean of the others.
+            vertices = np.where(finite[:, None], vertices, vertices[finite].mean(axis=0))
         kept = np.flatnonzero(mesh_check.keep)
         faces = np.asarray(scene.faces, dtype=np.int64)[kept]
         areas, normals = face_areas_normals(vertices, faces)
@@ -328,7 +334,13 @@ def summary_lines(report: dict) -> list[str]:
     """The end-of-run summary as lines of text."""
     s = report["seconds"]
     stages = ", ".join(f"{k} {v:.2f} s" for k, v in s.items() if k != "total")
-    return [
+    skipped = report.get("photos_skipped") or []
+    photos = []
+    if skipped:  # skipped before the run (not in report["photos"]) or while baking (in it)
+        used = len(report["photos"]) - len(set(skipped) & set(report["photos"]))
+        names = ", ".join(skipped[:5]) + (" ..." if len(skipped) > 5 else "")
+        photos = [f"photos: {used} used, {len(skipped)} skipped ({names})"]
+    return photos + [
         f"faces: {report['faces']} ({report['faces_textured']} textured, {report['faces_unseen']} seen by no photo)",
         f"atlas: {report['charts']} charts ({report['chart_strategy']}), {report['pages']} page(s) of "
         f"{report['page_size'][0]}x{report['page_size'][1]}, texel size {report['texel_size']:.4g} units",
@@ -338,20 +350,74 @@ def summary_lines(report: dict) -> list[str]:
     ]
 
 
-def write_outputs(mesh: TexturedMesh, output_dir: str | Path, export: ExportOptions | None = None,
-                  basename: str = "model") -> list[Path]:
-    """Write the model in every requested format plus report.json into output_dir."""
-    export = export or ExportOptions()
+def check_output_dir(output_dir: str | Path) -> Path:
+    """Refuse, before any work, an output folder that cannot be made or written.
+
+    Nothing is created here: the nearest existing folder on the way must be a writable folder.
+    """
     output_dir = Path(output_dir)
-    output_dir.mkdir(parents=True, exist_ok=True)
-    written: list[Path] = []
-    for fmt in export.formats:
-        written += mesh.save(output_dir / f"{basename}.{fmt}", image_format=export.image_format,
-                             jpeg_quality=export.jpeg_quality, y_up=export.y_up, unlit=export.unlit)
-    report_path = output_dir / "report.json"
-    write_json_atomic(report_path, mesh.report)
-    written.append(report_path)
-    return written
+    probe = output_dir
+    while not probe.exists() and probe != probe.parent:
+        probe = probe.parent
+    if not probe.is_dir():
+        what = "is a file" if probe == output_dir else f"cannot be made: {probe} is a file"
+        raise FrontexError(f"output folder {output_dir} {what}. Choose another -o/--output.")
+    if not os.access(probe, os.W_OK | os.X_OK):
+        raise FrontexError(f"output folder {output_dir} cannot be written: no write permission on {probe}. "
+                           "Choose another -o/--output.")
+    return output_dir
+
+
+def write_outputs(mesh: TexturedMesh, output_dir: str | Path, export: ExportOptions | None = None,
+                  basename: str = "model", timings: bool = False) -> list[Path]:
+    """Write the model in every requested format plus report.json into output_dir.
+
+    All files are first written into a temporary folder inside output_dir and moved into place
+    only when every one of them is complete, so a failure leaves no partial model (files of an
+    earlier run of the same names stay as they were until then). report.json holds the figures
+    of the run but not the seconds per stage unless ``timings``: the same input and options then
+    give the same bytes in every file.
+    """
+    export = export or ExportOptions()
+    output_dir = check_output_dir(output_dir)
+    created = not output_dir.exists()
+    try:
+        output_dir.mkdir(parents=True, exist_ok=True)
+        staging = Path(tempfile.mkdtemp(dir=output_dir, prefix=".frontex-partial-"))
+    except OSError as exc:
+        raise FrontexError(f"output folder {output_dir} cannot be written ({exc.strerror}). "
+                           "Choose another -o/--output.") from None
+    done = False
+    try:
+        listed: list[Path] = []
+        for fmt in export.formats:
+            listed += mesh.save(staging / f"{basename}.{fmt}", image_format=export.image_format,
+                                jpeg_quality=export.jpeg_quality, y_up=export.y_up, unlit=export.unlit)
+        report = mesh.report if timings else {k: v for k, v in mesh.report.items() if k != "seconds"}
+        write_json_atomic(staging / "report.json", report)
+        listed.append(staging / "report.json")
+        # The temporary files are 0600 (mkstemp); give them what a plain new file would get.
+        probe = staging / ".mode"
+        probe.touch()
+        mode = probe.stat().st_mode & 0o777
+        probe.unlink()
+        names = list(dict.fromkeys([p.name for p in listed] + sorted(os.listdir(staging))))
+        for name in names:
+            os.chmod(staging / name, mode)
+        for name in names:
+            os.replace(staging / name, output_dir / name)
+        done = True
+    except OSError as exc:
+        raise FrontexError(f"output folder {output_dir}: writing the model failed ({exc}); no model "
+                           "file was written. Free some space or choose another -o/--output.") from None
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+        if not done and created:
+            try:
+                output_dir.rmdir()
+            except OSError:
+                pass
+    return [output_dir / name for name in names]
 
 
 def write_json_atomic(path: Path, data) -> None:

@@ -18,6 +18,9 @@ def add_texturing_flags(parser: argparse.ArgumentParser) -> None:
                              "failed photos; with --align-to-control bring the cameras into their frame")
     add_model_flags(parser, CheckOptions, "control-point check options (with --control)")
     parser.add_argument("--name", default="model", help="base name of the written files (default: model)")
+    parser.add_argument("--timings", action="store_true",
+                        help="also record the seconds per stage in report.json (they are always in the "
+                             "summary; without this flag the same input gives the same bytes in every file)")
 
 
 def scene_arguments(args: argparse.Namespace) -> dict:
@@ -29,8 +32,9 @@ def scene_arguments(args: argparse.Namespace) -> dict:
 
 def run_texturing(scene, args: argparse.Namespace, output_dir: Path) -> int:
     """Texture ``scene`` with the options of ``args``, write the files and print the summary."""
-    from ..pipeline import summary_lines, texture, write_outputs
+    from ..pipeline import check_output_dir, summary_lines, texture, write_outputs
 
+    check_output_dir(output_dir)  # before the run, not after it
     if "check" in scene.notes:
         written = scene.notes["check"].write(output_dir / "check")
         log.info("control-point check report: %s", ", ".join(str(p) for p in written.values()))
@@ -38,7 +42,8 @@ def run_texturing(scene, args: argparse.Namespace, output_dir: Path) -> int:
     texture_options = model_from_flags(args, TextureOptions)
     export_options = model_from_flags(args, ExportOptions)
     mesh = texture(scene, texture_options)
-    written = write_outputs(mesh, output_dir, export_options, basename=args.name)
+    written = write_outputs(mesh, output_dir, export_options, basename=args.name,
+                            timings=bool(getattr(args, "timings", False)))
     for line in summary_lines(mesh.report):
         log.info(line)
     models = [str(p) for p in written if p.suffix in (".glb", ".wrl", ".obj")]

@@ -78,7 +78,9 @@ def find_layout(ws: Path, layout: str = "auto", sparse: str | None = None, image
         raise FrontexError(f"{ws}: not a folder. Give the COLMAP workspace (the folder with sparse/ and images/).")
     dense = _dense_folders(ws)
     distorted_models = _sparse_models(ws / "sparse") if (ws / "sparse").is_dir() else []
-    has_distorted = bool(distorted_models) and (ws / "images").is_dir()
+    # The original photos often live outside the workspace (colmap --image_path): --images
+    # (or --sparse) then completes the distorted layout.
+    has_distorted = (bool(distorted_models) or bool(sparse)) and (Path(images) if images else ws / "images").is_dir()
     chosen = layout
     if layout == "auto":
         chosen = "distorted" if has_distorted else ("undistorted" if dense else "none")

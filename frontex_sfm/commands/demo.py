@@ -48,9 +48,9 @@ def ensure_demo_workspace(folder: Path, regenerate: bool = False) -> Path:
 
 
 def main(args: argparse.Namespace) -> int:
-    from ..pipeline import load_scene
+    from ..pipeline import check_output_dir, load_scene
 
-    out = Path(args.output)
+    out = check_output_dir(Path(args.output))
     ws = ensure_demo_workspace(out / "workspace", args.regenerate)
     scene = load_scene(mesh=ws / "meshed-poisson.ply", colmap=ws / "sparse" / "0", images=ws / "images")
     result_dir = out / "textured"

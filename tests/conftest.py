@@ -1,0 +1,88 @@
+"""Shared fixtures of the texturing CLI tests: small synthetic COLMAP workspaces and a CLI runner.
+
+The workspaces are built once per session from :func:`frontex_sfm.synthetic.building_scene`
+(26 faces, 5 photos of 320 x 240), so one texturing run takes well under a second. Tests that
+change files copy a workspace first (``copy_ws``); the session copies stay as built.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import logging
+import shutil
+from pathlib import Path
+
+import pytest
+
+PHOTO_W, PHOTO_H, N_VIEWS = 320, 240, 5
+
+
+@pytest.fixture(scope="session")
+def pinhole_ws(tmp_path_factory):
+    """(scene, root): PINHOLE cameras, COLMAP's sparse layout (root/sparse/0, root/images/*.png,
+    root/meshed-poisson.ply)."""
+    from frontex_sfm.synthetic import building_scene, write_colmap_workspace
+
+    scene = building_scene(seed=0, n_views=N_VIEWS, width=PHOTO_W, height=PHOTO_H)
+    root = tmp_path_factory.mktemp("pinhole_ws")
+    write_colmap_workspace(scene, root)
+    return scene, root
+
+
+@pytest.fixture(scope="session")
+def opencv_ws(tmp_path_factory):
+    """(scene, root): OPENCV cameras (lens distortion) in a workspace holding both of COLMAP's
+    layouts: the distorted one (root/sparse/0 + root/images + root/meshed-poisson.ply) and the
+    undistorted one (root/dense/0/{images/*.jpg, sparse, meshed-poisson.ply})."""
+    from frontex_sfm.synthetic import building_scene, write_colmap_workspace
+
+    scene = building_scene(seed=0, n_views=N_VIEWS, width=PHOTO_W, height=PHOTO_H, camera_model="OPENCV")
+    root = tmp_path_factory.mktemp("opencv_ws")
+    write_colmap_workspace(scene, root, layout="sparse")
+    write_colmap_workspace(scene, root, layout="dense", image_ext=".jpg")
+    return scene, root
+
+
+@pytest.fixture
+def copy_ws(tmp_path):
+    """``copy_ws(root, name="ws") -> Path``: a private copy of a session workspace, for tests
+    that change or break files."""
+
+    def copy(root: Path, name: str = "ws") -> Path:
+        return Path(shutil.copytree(root, tmp_path / name))
+
+    return copy
+
+
+@pytest.fixture
+def cli():
+    """Run ``frontex ARGS`` in this process: ``cli(*args) -> (exit status, stderr text)``.
+
+    A Python exception escaping the CLI (a traceback for the user) fails the test. The log
+    handler cli.main attaches is removed again, so each call writes to its own buffer.
+    """
+    from frontex_sfm.cli import main
+    from frontex_sfm.progress import LOGGER_NAME
+
+    logger = logging.getLogger(LOGGER_NAME)
+
+    def drop_handlers():
+        for h in [h for h in logger.handlers if getattr(h, "_frontex", False)]:
+            logger.removeHandler(h)
+
+    def run(*args) -> tuple[int, str]:
+        drop_handlers()
+        err = io.StringIO()
+        with contextlib.redirect_stderr(err):
+            try:
+                code = main([str(a) for a in args])
+            except SystemExit as exc:  # argparse's own errors (unknown flag, bad choice)
+                code = exc.code
+        drop_handlers()
+        return code, err.getvalue()
+
+    yield run
+    drop_handlers()
+    logger.setLevel(logging.NOTSET)
+    logger.propagate = True
