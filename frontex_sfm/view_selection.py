@@ -65,11 +65,15 @@ def score_faces(
     score: str = "area_angle_border",
     min_angle_cos: float = 0.1,
     depth_tolerance: float = 0.01,
+    centroids: np.ndarray | None = None,
+    n_dot_c: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Score every face for one photo.
 
     Args:
         vertices: (V, 3) scene frame; faces: (F, 3); normals: (F, 3) unit; areas: (F,) units^2.
+        centroids: optional (F, 3) face centroids and n_dot_c (F,) normal . centroid, computed
+            once for all photos by select_views.
 
     Returns:
         score: (F,) float32, 0 where the photo cannot paint the face.
@@ -78,27 +82,35 @@ def score_faces(
     n_faces = len(faces)
     out_score = np.zeros(n_faces, dtype=np.float32)
     out_ppu = np.zeros(n_faces, dtype=np.float32)
+    centroid = vertices[faces].mean(axis=1) if centroids is None else centroids
+    if n_dot_c is None:
+        n_dot_c = np.einsum("ij,ij->i", normals, centroid)
+    # Facing the camera and in front of it first (matrix-vector products over all faces), the
+    # rest only for the faces that pass.
+    C = view.center
+    to_cam_dot_n = normals @ C - n_dot_c
+    z_centroid = centroid @ view.R[2] + view.t[2]
+    cand = np.flatnonzero((to_cam_dot_n > 0) & (z_centroid > 0))
+    dist = np.linalg.norm(C - centroid[cand], axis=1)
+    cos_c = to_cam_dot_n[cand] / np.maximum(dist, 1e-300)
+    keep = cos_c > min_angle_cos
+    cand, cos_c = cand[keep], cos_c[keep]
+    if len(cand) == 0:
+        return out_score, out_ppu
     # Every vertex projected once (not once per face corner).
     uv_vert, front_vert = project_points(view, vertices)
     with np.errstate(invalid="ignore"):
         in_image = front_vert & (uv_vert[:, 0] >= 0) & (uv_vert[:, 0] < view.width) \
             & (uv_vert[:, 1] >= 0) & (uv_vert[:, 1] < view.height)
-    centroid = vertices[faces].mean(axis=1)
-    to_cam = view.center - centroid
-    dist = np.linalg.norm(to_cam, axis=1)
-    cos = np.einsum("ij,ij->i", normals, to_cam) / np.maximum(dist, 1e-300)
-    # Cheap culling first: facing the camera, in front of it, a corner inside the photo (or a
-    # face so large it spans the photo: then its centroid decides).
-    z_centroid = centroid @ view.R[2] + view.t[2]
-    cand = np.flatnonzero((cos > min_angle_cos) & (z_centroid > 0) & front_vert[faces].all(axis=1))
-    if len(cand) == 0:
-        return out_score, out_ppu
+    f = faces[cand]
+    all_front = front_vert[f[:, 0]] & front_vert[f[:, 1]] & front_vert[f[:, 2]]
+    cand, cos_c, f = cand[all_front], cos_c[all_front], f[all_front]
     uv_c, _ = project_points(view, centroid[cand])
     with np.errstate(invalid="ignore"):
         inside_c = (uv_c[:, 0] >= 0) & (uv_c[:, 0] < view.width) & (uv_c[:, 1] >= 0) & (uv_c[:, 1] < view.height)
-    near_image = in_image[faces[cand]].any(axis=1) | inside_c
-    cand, uv_c, inside_c = cand[near_image], uv_c[near_image], inside_c[near_image]
-    uv_v = uv_vert[faces[cand]]
+    near_image = in_image[f[:, 0]] | in_image[f[:, 1]] | in_image[f[:, 2]] | inside_c
+    cand, uv_c, cos_c, f = cand[near_image], uv_c[near_image], cos_c[near_image], f[near_image]
+    uv_v = uv_vert[f]
     e1 = uv_v[:, 1] - uv_v[:, 0]
     e2 = uv_v[:, 2] - uv_v[:, 0]
     area_px = 0.5 * np.abs(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0])
@@ -116,10 +128,11 @@ def score_faces(
         seen_fraction[large] = vis.reshape(len(large), len(FACE_SAMPLES)).mean(axis=1)
     s = area_px * seen_fraction
     if score in ("area_angle", "area_angle_border"):
-        s = s * cos[cand]
+        s = s * cos_c
     if score == "area_angle_border":
         margin = 0.05 * min(view.width, view.height)
-        d_border = np.minimum.reduce([uv_c[:, 0], view.width - uv_c[:, 0], uv_c[:, 1], view.height - uv_c[:, 1]])
+        d_border = np.minimum(np.minimum(uv_c[:, 0], view.width - uv_c[:, 0]),
+                              np.minimum(uv_c[:, 1], view.height - uv_c[:, 1]))
         s = s * np.clip(np.nan_to_num(d_border) / margin, 0.0, 1.0)
     out_score[cand] = s
     out_ppu[cand] = np.sqrt(area_px / np.maximum(areas[cand], 1e-300))
@@ -145,9 +158,12 @@ def select_views(
     top_score = np.zeros((n_faces, k), dtype=np.float32)
     top_ppu = np.zeros((n_faces, k), dtype=np.float32)
     cols = np.arange(k)[None, :]
+    centroids = vertices[faces].mean(axis=1)
+    n_dot_c = np.einsum("ij,ij->i", normals, centroids)
     for index, (view, depth_map) in enumerate(zip(views, depth_maps)):
         s, ppu = score_faces(view, depth_map, vertices, faces, normals, areas,
-                             score=score, min_angle_cos=min_angle_cos, depth_tolerance=depth_tolerance)
+                             score=score, min_angle_cos=min_angle_cos, depth_tolerance=depth_tolerance,
+                             centroids=centroids, n_dot_c=n_dot_c)
         log.debug("view selection: %s scores %d faces", view.name, int((s > 0).sum()))
         # Insert the new score into the rows it enters; ties keep the earlier photo (deterministic).
         rows = np.flatnonzero(s > top_score[:, -1])

@@ -25,7 +25,8 @@ def test_top_k_merge_equals_a_full_sort(monkeypatch):
 
     monkeypatch.setattr(vs, "score_faces", fake)
     views = [types.SimpleNamespace(name=str(i)) for i in range(n_views)]
-    got = vs.select_views(views, [None] * n_views, None, np.zeros((n_faces, 3), int), None, None, k=k)
+    got = vs.select_views(views, [None] * n_views, np.zeros((1, 3)), np.zeros((n_faces, 3), int),
+                          np.zeros((n_faces, 3)), np.ones(n_faces), k=k)
     order = np.argsort(-scores.T, axis=1, kind="stable")[:, :k]
     best = np.take_along_axis(scores.T, order, 1)
     np.testing.assert_array_equal(got.score, best)
