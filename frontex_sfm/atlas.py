@@ -27,6 +27,7 @@ from .errors import FrontexError
 from .progress import log
 
 PACKING_EFFICIENCY = 0.6  # fraction of a page charts fill, for sizing; measured 0.6-0.8
+UNSEEN_SCALE = 0.125  # faces no photo sees get charts at 1/8 of the texel density (1/64 of the texels)
 
 
 @dataclass
@@ -81,7 +82,8 @@ def auto_texel_size(areas: np.ndarray, best_ppu: np.ndarray, max_page_size: int,
     cum = np.cumsum(areas[seen][order])
     texels_per_unit = float(best_ppu[seen][order][np.searchsorted(cum, 0.5 * cum[-1])])
     capacity = max_pages * float(max_page_size) ** 2 * PACKING_EFFICIENCY
-    cap = np.sqrt(capacity / max(float(areas.sum()), 1e-300))
+    charted = float(areas[seen].sum() + areas[~seen].sum() * UNSEEN_SCALE ** 2)
+    cap = np.sqrt(capacity / max(charted, 1e-300))
     if texels_per_unit > cap:
         log.info("texel size: photos resolve %.4g units/texel; capped to %.4g to fit %d page(s) of %d",
                  1 / texels_per_unit, 1 / cap, max_pages, max_page_size)
@@ -91,50 +93,75 @@ def auto_texel_size(areas: np.ndarray, best_ppu: np.ndarray, max_page_size: int,
 
 # ----------------------------------------------------------------------------------- xatlas
 def xatlas_charts(vertices: np.ndarray, faces: np.ndarray, texel_size: float, max_page_size: int,
-                  gutter: int) -> Atlas:
-    """Charts and packing by xatlas at ``1 / texel_size`` texels per unit."""
+                  gutter: int, unseen: np.ndarray | None = None) -> Atlas:
+    """Charts and packing by xatlas at ``1 / texel_size`` texels per unit.
+
+    Faces flagged ``unseen`` (F,) bool (no photo sees them) go in as a second xatlas mesh
+    scaled by UNSEEN_SCALE, so they take few texels; they are filled from their neighbours.
+    """
     import xatlas
 
+    unseen = np.zeros(len(faces), dtype=bool) if unseen is None else unseen
+    parts = [(np.flatnonzero(~unseen), 1.0), (np.flatnonzero(unseen), UNSEEN_SCALE)]
+    parts = [(idx, scale) for idx, scale in parts if len(idx)]
     areas = 0.5 * np.linalg.norm(np.cross(vertices[faces[:, 1]] - vertices[faces[:, 0]],
                                           vertices[faces[:, 2]] - vertices[faces[:, 0]]), axis=1)
     tpu = 1.0 / texel_size
-    needed = areas.sum() * tpu ** 2 / PACKING_EFFICIENCY
-    atlas = xatlas.Atlas()
-    # xatlas works in float32: shift to the centroid so survey coordinates keep their precision.
-    local = (vertices - vertices.mean(axis=0)).astype(np.float32)
-    atlas.add_mesh(local, faces.astype(np.uint32))
-    chart_options = xatlas.ChartOptions()
-    pack_options = xatlas.PackOptions()
-    pack_options.padding = int(gutter)
-    pack_options.texels_per_unit = float(tpu)
-    pack_options.bilinear = True
-    pack_options.rotate_charts = True
-    pack_options.create_image = False
-    # One page of the size the charts need when they fit, else fixed-size pages.
-    pack_options.resolution = 0 if needed < 0.8 * max_page_size ** 2 else int(max_page_size)
-    atlas.generate(chart_options, pack_options)
-    if atlas.width > max_page_size or atlas.height > max_page_size:
-        pack_options.resolution = int(max_page_size)
+    needed = sum(areas[idx].sum() * (tpu * scale) ** 2 for idx, scale in parts) / PACKING_EFFICIENCY
+    meshes = []
+    centre = vertices.mean(axis=0)
+    for idx, scale in parts:
+        used, local_faces = np.unique(faces[idx], return_inverse=True)
+        # xatlas works in float32: shift to the centroid so survey coordinates keep their precision.
+        local = ((vertices[used] - centre) * scale).astype(np.float32)
+        meshes.append((idx, used, local, local_faces.reshape(-1, 3).astype(np.uint32)))
+
+    def run(resolution: int):
         atlas = xatlas.Atlas()
-        atlas.add_mesh(local, faces.astype(np.uint32))
-        atlas.generate(chart_options, pack_options)
-    vmapping, indices, uvs = atlas[0]
-    if len(indices) != len(faces):
-        raise RuntimeError(f"xatlas returned {len(indices)} faces for {len(faces)}")
-    page_of_vertex, chart_of_vertex = atlas.get_mesh_vertex_assignment(0)
+        for _, _, local, local_faces in meshes:
+            atlas.add_mesh(local, local_faces)
+        pack_options = xatlas.PackOptions()
+        pack_options.padding = int(gutter)
+        pack_options.texels_per_unit = float(tpu)
+        pack_options.bilinear = True
+        pack_options.rotate_charts = True
+        pack_options.create_image = False
+        pack_options.resolution = resolution
+        atlas.generate(xatlas.ChartOptions(), pack_options)
+        return atlas
+
+    # One page of the size the charts need when they fit, else fixed-size pages.
+    atlas = run(0 if needed < 0.8 * max_page_size ** 2 else int(max_page_size))
+    if atlas.width > max_page_size or atlas.height > max_page_size:
+        atlas = run(int(max_page_size))
     size = np.array([atlas.width, atlas.height], dtype=np.float64)
-    indices = np.asarray(indices, dtype=np.int64)
-    face_page = np.asarray(page_of_vertex, dtype=np.int64)[indices[:, 0]]
-    chart = np.asarray(chart_of_vertex, dtype=np.int64)[indices[:, 0]]
-    # Chart ids in xatlas restart per page: make them global.
-    key = face_page * (chart.max() + 1) + chart
-    _, chart_global = np.unique(key, return_inverse=True)
+    corner = np.zeros((len(faces), 3, 2))
+    atlas_faces = np.zeros((len(faces), 3), dtype=np.int64)
+    face_page = np.zeros(len(faces), dtype=np.int64)
+    chart_key = np.zeros(len(faces), dtype=np.int64)
+    sources = []
+    n_vertices = 0
+    for mesh_index, (idx, used, _, _) in enumerate(meshes):
+        vmapping, indices, uvs = atlas[mesh_index]
+        if len(indices) != len(idx):
+            raise RuntimeError(f"xatlas returned {len(indices)} faces for {len(idx)}")
+        indices = np.asarray(indices, dtype=np.int64)
+        page_of_vertex, chart_of_vertex = atlas.get_mesh_vertex_assignment(mesh_index)
+        corner[idx] = np.asarray(uvs, dtype=np.float64)[indices] * size
+        atlas_faces[idx] = indices + n_vertices
+        face_page[idx] = np.asarray(page_of_vertex, dtype=np.int64)[indices[:, 0]]
+        chart = np.asarray(chart_of_vertex, dtype=np.int64)[indices[:, 0]]
+        # Chart ids in xatlas restart per page and per mesh: make them global.
+        chart_key[idx] = (mesh_index * (atlas.atlas_count + 1) + face_page[idx]) * (chart.max() + 1) * 4 + chart
+        sources.append(used[np.asarray(vmapping, dtype=np.int64)])
+        n_vertices += len(vmapping)
+    _, chart_global = np.unique(chart_key, return_inverse=True)
     return Atlas(
-        corner_texel=np.asarray(uvs, dtype=np.float64)[indices] * size,
+        corner_texel=corner,
         face_page=face_page,
         page_sizes=[(int(atlas.width), int(atlas.height))] * int(atlas.atlas_count),
-        vertex_source=np.asarray(vmapping, dtype=np.int64),
-        atlas_faces=indices,
+        vertex_source=np.concatenate(sources),
+        atlas_faces=atlas_faces,
         chart_of_face=chart_global.astype(np.int64),
         texel_size=float(texel_size),
         strategy="xatlas",
@@ -182,11 +209,14 @@ def _chart_frames(normals: np.ndarray, areas: np.ndarray, chart: np.ndarray, n_c
 
 
 def _flatten(vertices, faces, normals, areas, chart, tpu):
-    """Lay every chart flat on its front plane: (F, 3, 2) texel coordinates from each chart's min corner."""
+    """Lay every chart flat on its front plane: (F, 3, 2) texel coordinates from each chart's min corner.
+
+    ``tpu`` is texels per unit, a scalar or (F,) per face (constant within a chart)."""
     n_charts = int(chart.max()) + 1
     _, a, c = _chart_frames(normals, areas, chart, n_charts)
     tri = vertices[faces] - vertices[faces[:, 0]].mean(axis=0)  # shifted: float precision
-    pts = np.stack([np.einsum("fkd,fd->fk", tri, a[chart]), np.einsum("fkd,fd->fk", tri, c[chart])], axis=-1) * tpu
+    pts = np.stack([np.einsum("fkd,fd->fk", tri, a[chart]), np.einsum("fkd,fd->fk", tri, c[chart])], axis=-1)
+    pts *= np.broadcast_to(np.asarray(tpu, dtype=np.float64), (len(faces),))[:, None, None]
     # Rotate each chart to its principal axes so its bounding rectangle is tight and wide.
     w = np.repeat(areas, 3)
     flat = pts.reshape(-1, 2)
@@ -259,7 +289,8 @@ def front_plane_charts(vertices, faces, normals, areas, label, texel_size, max_p
     bins = np.argmax(normals @ _direction_bins().T, axis=1)
     group = (label.astype(np.int64) + 1) * 32 + bins
     chart = _connected_charts(faces, group)
-    tpu = 1.0 / texel_size
+    # Faces no photo sees (label -1, charts of their own) at UNSEEN_SCALE of the density.
+    tpu = np.where(label < 0, UNSEEN_SCALE, 1.0) / texel_size
     local = _flatten(vertices, faces, normals, areas, chart, tpu)
     limit = 0.5 * (max_page_size - 2 * gutter - 2)
     ext = _chart_extent(local, chart, int(chart.max()) + 1)
@@ -303,5 +334,5 @@ def build_atlas(vertices, faces, normals, areas, label, *, texel_size: float, ma
     if strategy == "auto":
         strategy = "xatlas" if len(faces) <= xatlas_max_faces else "front_planes"
     if strategy == "xatlas":
-        return xatlas_charts(vertices, faces, texel_size, max_page_size, gutter)
+        return xatlas_charts(vertices, faces, texel_size, max_page_size, gutter, unseen=label < 0)
     return front_plane_charts(vertices, faces, normals, areas, label, texel_size, max_page_size, gutter)
