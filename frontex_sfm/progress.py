@@ -27,6 +27,15 @@ def setup_logging(quiet: bool = False, verbose: bool = False) -> None:
     logger.propagate = False
 
 
+def reset_logging() -> None:
+    """Undo setup_logging (for embedding and tests): no frontex handler, records propagate."""
+    logger = logging.getLogger(LOGGER_NAME)
+    for handler in [h for h in logger.handlers if isinstance(h, _StderrHandler)]:
+        logger.removeHandler(handler)
+    logger.setLevel(logging.NOTSET)
+    logger.propagate = True
+
+
 class _StderrHandler(logging.StreamHandler):
     """Writes to whatever sys.stderr is at the time of the record (not the one at set-up), so
     a test harness or a caller that swaps sys.stderr never gets writes to a closed stream."""

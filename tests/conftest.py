@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import contextlib
 import io
-import logging
 import shutil
 from pathlib import Path
 
@@ -55,34 +54,31 @@ def copy_ws(tmp_path):
     return copy
 
 
+@pytest.fixture(autouse=True)
+def _reset_frontex_logging():
+    """cli.main sets up frontex's logger (no propagation): undo it after every test."""
+    yield
+    from frontex_sfm.progress import reset_logging
+
+    reset_logging()
+
+
 @pytest.fixture
 def cli():
     """Run ``frontex ARGS`` in this process: ``cli(*args) -> (exit status, stderr text)``.
 
-    A Python exception escaping the CLI (a traceback for the user) fails the test. The log
-    handler cli.main attaches is removed again, so each call writes to its own buffer.
+    A Python exception escaping the CLI (a traceback for the user) fails the test. frontex's
+    log handler writes to the current sys.stderr, so each call's messages land in its buffer.
     """
     from frontex_sfm.cli import main
-    from frontex_sfm.progress import LOGGER_NAME
-
-    logger = logging.getLogger(LOGGER_NAME)
-
-    def drop_handlers():
-        for h in [h for h in logger.handlers if getattr(h, "_frontex", False)]:
-            logger.removeHandler(h)
 
     def run(*args) -> tuple[int, str]:
-        drop_handlers()
         err = io.StringIO()
         with contextlib.redirect_stderr(err):
             try:
                 code = main([str(a) for a in args])
             except SystemExit as exc:  # argparse's own errors (unknown flag, bad choice)
                 code = exc.code
-        drop_handlers()
         return code, err.getvalue()
 
-    yield run
-    drop_handlers()
-    logger.setLevel(logging.NOTSET)
-    logger.propagate = True
+    return run

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import logging
 import textwrap
 from pathlib import Path
 
@@ -14,20 +13,9 @@ from frontex_sfm.batch.examples import KINDS, example_yaml
 from frontex_sfm.cli import main as cli_main
 from frontex_sfm.config.options import CalibrateOptions, CheckOptions, ExportOptions, TextureOptions
 from frontex_sfm.errors import FrontexError
-from frontex_sfm.progress import LOGGER_NAME
 
 REPO = Path(__file__).resolve().parents[1]
 
-
-@pytest.fixture(autouse=True)
-def _drop_cli_log_handlers():
-    """cli.main attaches a stderr handler (pytest's captured stream): remove it after each test."""
-    yield
-    logger = logging.getLogger(LOGGER_NAME)
-    for h in [h for h in logger.handlers if getattr(h, "_frontex", False)]:
-        logger.removeHandler(h)
-    logger.setLevel(logging.NOTSET)
-    logger.propagate = True
 
 
 @pytest.fixture()

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import hashlib
-import logging
 import os
 import signal
 import subprocess
@@ -17,22 +16,11 @@ from frontex_sfm.batch import run_batch, summary_table
 from frontex_sfm.batch.runner import STAMP_NAME
 from frontex_sfm.batch.samples import write_colmap_sample
 from frontex_sfm.cli import main as cli_main
-from frontex_sfm.progress import LOGGER_NAME
 from frontex_sfm.synthetic import building_scene
 
 REPO = Path(__file__).resolve().parents[1]
 N_FACES = len(building_scene(n_views=1, width=64, height=48).faces)  # ground truth: the sample's mesh
 
-
-@pytest.fixture(autouse=True)
-def _drop_cli_log_handlers():
-    """cli.main attaches a stderr handler (pytest's captured stream): remove it after each test."""
-    yield
-    logger = logging.getLogger(LOGGER_NAME)
-    for h in [h for h in logger.handlers if getattr(h, "_frontex", False)]:
-        logger.removeHandler(h)
-    logger.setLevel(logging.NOTSET)
-    logger.propagate = True
 
 
 @pytest.fixture(scope="module")

@@ -17,6 +17,7 @@ from pathlib import Path
 import yaml
 from pydantic import BaseModel, ValidationError
 
+from ..config.yaml_lines import LineMap, LineSeq, error_line, load_with_lines
 from ..errors import FrontexError
 from .describe import describe_field, field_at, format_path, format_value
 from .jobs import INPUT_FIELDS, Job
@@ -41,48 +42,6 @@ class LoadedJob:
 # YAML with line numbers
 
 
-class _Map(dict):
-    """A mapping that remembers its line and the line of each key (1-based)."""
-
-    line: int = 0
-    lines: dict
-
-
-class _Seq(list):
-    line: int = 0
-    lines: list
-
-
-class _Loader(yaml.SafeLoader):
-    """SafeLoader whose mappings and sequences carry line numbers; duplicate keys are errors."""
-
-
-def _map(loader: _Loader, node: yaml.MappingNode) -> _Map:
-    out = _Map()
-    out.line, out.lines = node.start_mark.line + 1, {}
-    for key_node, value_node in node.value:
-        key = loader.construct_object(key_node, deep=True)
-        if isinstance(key, (dict, list)):
-            raise yaml.constructor.ConstructorError(None, None, "a key must be a plain word",
-                                                    key_node.start_mark)
-        if key in out.lines:
-            raise yaml.constructor.ConstructorError(
-                None, None, f"key {key!r} appears twice (first on line {out.lines[key]})", key_node.start_mark)
-        out.lines[key] = key_node.start_mark.line + 1
-        out[key] = loader.construct_object(value_node, deep=True)
-    return out
-
-
-def _seq(loader: _Loader, node: yaml.SequenceNode) -> _Seq:
-    out = _Seq(loader.construct_object(child, deep=True) for child in node.value)
-    out.line, out.lines = node.start_mark.line + 1, [c.start_mark.line + 1 for c in node.value]
-    return out
-
-
-_Loader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _map)
-_Loader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_SEQUENCE_TAG, _seq)
-
-
 def read_yaml(path: Path):
     """Parse ``path``; syntax errors become FrontexError with the line."""
     try:
@@ -92,10 +51,9 @@ def read_yaml(path: Path):
     except (OSError, UnicodeDecodeError) as exc:
         raise FrontexError(f"{path}: cannot be read ({exc}).") from None
     try:
-        return yaml.load(text, Loader=_Loader)  # noqa: S506 - _Loader is a SafeLoader
+        return load_with_lines(text)
     except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None) or getattr(exc, "context_mark", None)
-        line = f", line {mark.line + 1}" if mark is not None else ""
+        line = f", line {error_line(exc)}" if error_line(exc) is not None else ""
         problem = getattr(exc, "problem", None) or str(exc)
         raise FrontexError(f"{path}{line}: not valid YAML ({problem}). Check the indentation, "
                            "the colons and the brackets there.") from None
@@ -125,9 +83,9 @@ def _line_of(node, path: list) -> tuple[int | None, bool]:
     """Line of the deepest key of ``path`` found in ``node``, and whether the whole path is there."""
     line = getattr(node, "line", None)
     for part in path:
-        if isinstance(node, _Map) and part in node:
+        if isinstance(node, LineMap) and part in node:
             line, node = node.lines[part], node[part]
-        elif isinstance(node, _Seq) and isinstance(part, int) and 0 <= part < len(node):
+        elif isinstance(node, LineSeq) and isinstance(part, int) and 0 <= part < len(node):
             line, node = node.lines[part], node[part]
         else:
             return line, False
@@ -190,37 +148,37 @@ def load_file(path: str | Path, check_files: bool = True) -> list[LoadedJob]:
     doc = read_yaml(path)
     problems: list[str] = []
     entries: list[tuple[str, dict, object]] = []  # (label prefix, merged data, job node)
-    defaults_node = _Map()
-    if isinstance(doc, _Map) and ("jobs" in doc or "defaults" in doc):
+    defaults_node = LineMap()
+    if isinstance(doc, LineMap) and ("jobs" in doc or "defaults" in doc):
         unknown = [k for k in doc if k not in TOP_KEYS]
         for k in unknown:
             problems.append(f", line {doc.lines[k]}: {k}: unknown key{_suggest(k, TOP_KEYS)} A file "
                             "with jobs has only 'defaults' and 'jobs' at the top.")
-        defaults_node = doc.get("defaults") or _Map()
-        if not isinstance(defaults_node, _Map):
+        defaults_node = doc.get("defaults") or LineMap()
+        if not isinstance(defaults_node, LineMap):
             problems.append(f", line {doc.lines['defaults']}: defaults: expected a mapping of job keys, "
                             f"got {format_value(_plain(defaults_node))}.")
-            defaults_node = _Map()
+            defaults_node = LineMap()
         jobs_node = doc.get("jobs")
-        if not isinstance(jobs_node, _Seq) or not jobs_node:
+        if not isinstance(jobs_node, LineSeq) or not jobs_node:
             line = doc.lines.get("jobs", doc.line)
             problems.append(f", line {line}: jobs: expected a list of jobs (each a mapping: '- name: ...'), "
                             f"got {format_value(_plain(jobs_node))}.")
-            jobs_node = _Seq()
+            jobs_node = LineSeq()
         for i, node in enumerate(jobs_node):
-            if not isinstance(node, _Map):
+            if not isinstance(node, LineMap):
                 problems.append(f", line {jobs_node.lines[i]}: jobs[{i}]: expected a mapping of job keys, "
                                 f"got {format_value(_plain(node))}.")
                 continue
             entries.append((f"jobs[{i}]", deep_merge(_plain(defaults_node), _plain(node)), node))
-    elif isinstance(doc, _Seq):
+    elif isinstance(doc, LineSeq):
         for i, node in enumerate(doc):
-            if not isinstance(node, _Map):
+            if not isinstance(node, LineMap):
                 problems.append(f", line {doc.lines[i]}: [{i}]: expected a mapping of job keys, "
                                 f"got {format_value(_plain(node))}.")
                 continue
             entries.append((f"[{i}]", _plain(node), node))
-    elif isinstance(doc, _Map):
+    elif isinstance(doc, LineMap):
         entries.append(("", _plain(doc), doc))
     else:
         raise FrontexError(f"{path}: expected a job (a mapping such as 'workspace: ...') or "

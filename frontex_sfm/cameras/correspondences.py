@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from ..config.yaml_lines import DuplicateKeyError, LineMap, LineSeq, load_with_lines
 from ..errors import InputFileError
 
 CSV_HEADER = ("photo", "point_id", "X", "Y", "Z", "u", "v")
@@ -120,68 +121,14 @@ def photo_size(photo: PhotoObservations) -> tuple[int, int]:
 
 # --------------------------------------------------------------------------------------- YAML
 
-class _Map(dict):
-    """A YAML mapping that remembers its own line and the line of each key (1-based)."""
-
-    line: int = 0
-    lines: dict
-
-
-class _Seq(list):
-    line: int = 0
-    lines: list
-
-
-class _Loader(yaml.SafeLoader):
-    pass
-
-
-def _construct_map(loader: _Loader, node: yaml.MappingNode) -> _Map:
-    loader.flatten_mapping(node)
-    result = _Map()
-    result.line = node.start_mark.line + 1
-    result.lines = {}
-    for key_node, value_node in node.value:
-        # Keys are taken as written: YAML 1.1 would turn the point id 010 into 8 and 1e3 into text
-        # or a float depending on spelling; an id is a name, not a number.
-        if isinstance(key_node, yaml.ScalarNode):
-            key = str(key_node.value)
-        else:
-            raise yaml.constructor.ConstructorError(
-                None, None, "a mapping key must be a plain name", key_node.start_mark)
-        line = key_node.start_mark.line + 1
-        if key in result:
-            raise _DuplicateKey(key, line, result.lines[key])
-        result[key] = loader.construct_object(value_node, deep=True)
-        result.lines[key] = line
-    return result
-
-
-def _construct_seq(loader: _Loader, node: yaml.SequenceNode) -> _Seq:
-    result = _Seq(loader.construct_object(child, deep=True) for child in node.value)
-    result.line = node.start_mark.line + 1
-    result.lines = [child.start_mark.line + 1 for child in node.value]
-    return result
-
-
-_Loader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_map)
-_Loader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_SEQUENCE_TAG, _construct_seq)
-
-
-class _DuplicateKey(Exception):
-    def __init__(self, key: str, line: int, first_line: int):
-        super().__init__(key)
-        self.key, self.line, self.first_line = key, line, first_line
-
-
 def _load_yaml(path: Path) -> Correspondences:
     try:
         text = path.read_text(encoding="utf-8-sig")
     except (OSError, UnicodeDecodeError) as exc:
         raise InputFileError(path, f"could not be read ({exc}).") from None
     try:
-        doc = yaml.load(text, Loader=_Loader)  # noqa: S506 - _Loader is a SafeLoader
-    except _DuplicateKey as dup:
+        doc = load_with_lines(text)
+    except DuplicateKeyError as dup:
         raise InputFileError(path, f"key {dup.key!r} appears twice (first on line {dup.first_line}).",
                              "Each point id may be defined once, and once per photo.",
                              line=dup.line) from None
@@ -191,7 +138,7 @@ def _load_yaml(path: Path) -> Correspondences:
         problem = getattr(exc, "problem", None) or str(exc)
         raise InputFileError(path, f"is not valid YAML: {problem}.",
                              "Check the indentation and the brackets there.", line=line) from None
-    if not isinstance(doc, _Map):
+    if not isinstance(doc, LineMap):
         raise InputFileError(path, "must be a YAML mapping with keys 'points' and 'photos'.",
                              "See docs/correspondences.md for an example.", line=getattr(doc, "line", None))
     unknown = [k for k in doc if k not in ("points", "photos")]
@@ -203,7 +150,7 @@ def _load_yaml(path: Path) -> Correspondences:
             raise InputFileError(path, f"has no '{key}' section.", "See docs/correspondences.md.")
     points = _yaml_points(path, doc["points"], doc.lines["points"])
     photos_node = doc["photos"]
-    if not isinstance(photos_node, _Seq):
+    if not isinstance(photos_node, LineSeq):
         raise InputFileError(path, "'photos' must be a list (one '- image: ...' entry per photo).",
                              line=doc.lines["photos"])
     folder = path.parent
@@ -224,12 +171,12 @@ def _numbers(value, count: int) -> np.ndarray | None:
 
 
 def _yaml_points(path: Path, node, line: int) -> dict[str, np.ndarray]:
-    if not isinstance(node, _Map) or not node:
+    if not isinstance(node, LineMap) or not node:
         raise InputFileError(path, "'points' must map each control point id to [X, Y, Z].",
                              "e.g. 'A: [0.0, 0.0, 0.0]'.", line=line)
     points = {}
     for pid, value in node.items():
-        if isinstance(value, _Map) and set(value) == {"X", "Y", "Z"}:
+        if isinstance(value, LineMap) and set(value) == {"X", "Y", "Z"}:
             value = [value["X"], value["Y"], value["Z"]]
         xyz = _numbers(value, 3)
         if xyz is None:
@@ -240,7 +187,7 @@ def _yaml_points(path: Path, node, line: int) -> dict[str, np.ndarray]:
 
 
 def _yaml_photo(path: Path, folder: Path, node, line: int, points: dict) -> PhotoObservations:
-    if not isinstance(node, _Map):
+    if not isinstance(node, LineMap):
         raise InputFileError(path, "each entry of 'photos' must be a mapping with 'image' and "
                              "'points'.", line=line)
     allowed = ("image", "width", "height", "points")
@@ -258,7 +205,7 @@ def _yaml_photo(path: Path, folder: Path, node, line: int, points: dict) -> Phot
         raise InputFileError(path, f"photo {name!r} gives only one of width and height.",
                              "Give both, or neither (then the image is read).", line=node.line)
     obs_node = node.get("points")
-    if not isinstance(obs_node, _Map):
+    if not isinstance(obs_node, LineMap):
         raise InputFileError(path, f"photo {name!r} needs 'points: {{id: [u, v], ...}}'.",
                              line=node.lines.get("points", node.line))
     observations = {}
@@ -277,7 +224,7 @@ def _yaml_photo(path: Path, folder: Path, node, line: int, points: dict) -> Phot
                              height=height, observations=observations, line=node.line)
 
 
-def _yaml_size(path: Path, node: _Map, key: str, name: str) -> int | None:
+def _yaml_size(path: Path, node: LineMap, key: str, name: str) -> int | None:
     if key not in node:
         return None
     value = node[key]
