@@ -16,7 +16,7 @@ def add_texturing_flags(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--control", metavar="FILE",
                         help="control points (YAML/CSV): check the cameras against them first, leave out "
                              "failed photos; with --align-to-control bring the cameras into their frame")
-    add_model_flags(parser, CheckOptions, "control-point check options (with --control)")
+    add_model_flags(parser, CheckOptions, "control-point check options (with --control)", prefix="check")
     parser.add_argument("--name", default="model", help="base name of the written files (default: model)")
     parser.add_argument("--timings", action="store_true",
                         help="also record the seconds per stage in report.json (they are always in the "

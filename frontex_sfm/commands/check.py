@@ -7,16 +7,12 @@ no photo failed, 1 when one did (so scripts can stop), 2 on bad input.
 from __future__ import annotations
 
 import argparse
-import typing
 
+from ..config.cli_flags import add_model_flags, model_from_flags
 from ..config.options import CheckOptions
 
 #: Options of the texturing pipeline, not of the check itself.
 _PIPELINE_ONLY = ("on_failed", "align_to_control")
-
-
-def _flag(name: str) -> str:
-    return "--" + name.replace("_", "-")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -29,20 +25,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="write check.json and report.html there")
     parser.add_argument("--write-aligned", metavar="OUT",
                         help="write the COLMAP model transformed into the control frame (binary) there")
-    group = parser.add_argument_group("thresholds (see docs/check.md)")
     # One flag per CheckOptions field, so the CLI cannot drift from the options model.
-    for name, info in CheckOptions.model_fields.items():
-        if name in _PIPELINE_ONLY:
-            continue
-        kind = info.annotation
-        args = [a for a in typing.get_args(kind) if a is not type(None)]
-        convert = args[0] if args else kind
-        if convert not in (int, float):
-            convert = float
-        help_text = (info.description + " " if info.description else "") + "(default %(default)s)"
-        group.add_argument(_flag(name), dest=name, type=convert, default=info.default,
-                           metavar="N" if convert is int else "X", help=help_text.replace("%", "%%")
-                           .replace("%%(default)s", "%(default)s"))
+    add_model_flags(parser, CheckOptions, "thresholds (see docs/check.md)", skip=_PIPELINE_ONLY)
 
 
 def main(args: argparse.Namespace) -> int:
@@ -50,9 +34,8 @@ def main(args: argparse.Namespace) -> int:
     from ..check.report import format_table
     from ..progress import log
 
-    overrides = {name: getattr(args, name) for name in CheckOptions.model_fields if name not in _PIPELINE_ONLY}
-    result = check(args.colmap, args.control, options=CheckOptions(), output_dir=args.output,
-                   write_aligned=args.write_aligned, **overrides)
+    result = check(args.colmap, args.control, options=model_from_flags(args, CheckOptions),
+                   output_dir=args.output, write_aligned=args.write_aligned)
     print(format_table(result))
     if args.output:
         log.info("wrote %s/check.json and %s/report.html", args.output, args.output)

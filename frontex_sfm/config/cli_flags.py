@@ -21,14 +21,22 @@ def _choices(annotation) -> list | None:
 
 
 def add_model_flags(parser: argparse.ArgumentParser, model: type[BaseModel], title: str,
-                    skip: tuple[str, ...] = ()) -> None:
-    """Add one ``--field-name`` flag per field of ``model`` (default None = the model's default)."""
+                    skip: tuple[str, ...] = (), prefix: str = "") -> None:
+    """Add one ``--field-name`` flag per field of ``model`` (default None = the model's default).
+
+    When another model's flag of the same name is already on the parser (two stages with a
+    field of the same name), this one is ``--PREFIX-field-name``.
+    """
     group = parser.add_argument_group(title)
+    taken = set(parser._option_string_actions)
     for name, info in model.model_fields.items():
         if name in skip:
             continue
         flag = "--" + name.replace("_", "-")
-        help_text = (info.description or "") + f" (default: {info.get_default(call_default_factory=True)})"
+        if flag in taken and prefix:
+            flag = f"--{prefix}-" + name.replace("_", "-")
+        help_text = ((info.description or "") + f" (default: {info.get_default(call_default_factory=True)})")
+        help_text = help_text.replace("%", "%%")  # argparse expands %-formats in help
         annotation = info.annotation
         if annotation is bool:
             group.add_argument(flag, dest=f"{model.__name__}.{name}", action=argparse.BooleanOptionalAction,
