@@ -28,6 +28,7 @@ from .atlas import Atlas
 from .cameras.view import View, cam_to_img, world_to_cam
 from .errors import FrontexError
 from .progress import log
+from .seam_blending import barycentric
 from .view_selection import ViewCandidates
 from .visibility import DepthMap, points_visible
 
@@ -204,15 +205,7 @@ def clamp_to_triangles(p: np.ndarray, tri: np.ndarray) -> np.ndarray:
     Border texels of a chart (conservative rasterisation) then read the photo at the face's own
     edge, not past it where the photo may show the background or another surface.
     """
-    e1, e2 = tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
-    d = p - tri[:, 0]
-    det = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
-    det = np.where(np.abs(det) > 1e-12, det, 1e-12)
-    l1 = (d[:, 0] * e2[:, 1] - d[:, 1] * e2[:, 0]) / det
-    l2 = (e1[:, 0] * d[:, 1] - e1[:, 1] * d[:, 0]) / det
-    lam = np.clip(np.stack([1 - l1 - l2, l1, l2], axis=1), 0.0, None)
-    lam /= np.maximum(lam.sum(axis=1, keepdims=True), 1e-12)
-    return np.einsum("nk,nkd->nd", lam, tri)
+    return np.einsum("nk,nkd->nd", barycentric(p, tri), tri)
 
 
 def texel_points(lin: np.ndarray, width: int, face: np.ndarray, border: np.ndarray,
@@ -352,11 +345,15 @@ def assign_views(face_map: np.ndarray, border_map: np.ndarray, A, b, corner_texe
 
 def bake(vertices: np.ndarray, faces: np.ndarray, atlas: Atlas, candidates: ViewCandidates,
          views: list[View], depth_maps: list[DepthMap], *, gutter: int = 4,
-         depth_tolerance: float = 0.01, strict: bool = False) -> BakeResult:
+         depth_tolerance: float = 0.01, strict: bool = False, correction=None, blend=None) -> BakeResult:
     """Paint all pages (see module docstring).
 
     Args:
         vertices: (V, 3) scene frame; faces: (F, 3) the atlas's faces (same order as candidates).
+        correction: optional levelling.ColourCorrection, applied to every sampled colour of its photo.
+        blend: optional seam_blending.SeamBlend (built for ``candidates.view[:, 0]``): reads its
+            seam points while each photo is in memory; its offsets are added to the texels
+            painted by their face's first candidate after all photos, before the gutter fill.
     """
     if len(views) > np.iinfo(np.int16).max:
         raise FrontexError(f"{len(views)} photos: at most {np.iinfo(np.int16).max} are supported in one run.")
@@ -399,12 +396,44 @@ def bake(vertices: np.ndarray, faces: np.ndarray, atlas: Atlas, candidates: View
                 lin, face = texels.lin[chunk], texels.face[chunk]
                 p = texel_points(lin, width, face, texels.border[chunk], atlas.corner_texel)
                 uv, foot = texel_to_photo(view, A, b, face, p, H)
-                colours[page_index].reshape(-1, 3)[lin] = sample_trilinear(pyramid, uv, foot)
+                sampled = sample_trilinear(pyramid, uv, foot)
+                if correction is not None:
+                    sampled = correction.apply(v, sampled)
+                colours[page_index].reshape(-1, 3)[lin] = sampled
                 painted[page_index].reshape(-1)[lin] = True
+        if blend is not None:
+            blend.sample(v, view, pyramid, depth_maps[v], correction.apply if correction is not None else None)
         result.texels_per_view[v] = n_texels
         result.texels_painted += n_texels
         del photo, pyramid
+    if blend is not None:
+        blend.solve()
+        corner_offset = blend.face_corner_offsets()
+        first = candidates.view[:, 0]
+        for page_index, texels in enumerate(pages_texels):
+            _add_seam_offsets(colours[page_index], texels, atlas.page_sizes[page_index][0], atlas.corner_texel,
+                              corner_offset, first)
     for page_index in range(len(atlas.page_sizes)):
         filled = fill_empty(colours[page_index], painted[page_index], gutter)
         result.pages.append(np.clip(np.rint(filled), 0, 255).astype(np.uint8))
     return result
+
+
+def _add_seam_offsets(colour: np.ndarray, texels: _PageTexels, width: int, corner_texel: np.ndarray,
+                      corner_offset: np.ndarray, first: np.ndarray, min_offset: float = 0.25) -> None:
+    """Add the seam-blending offsets (F, 3, 3), interpolated barycentrically inside each face, to
+    the page's texels painted by their face's first candidate ``first`` (F,) (in place)."""
+
+    affected = np.abs(corner_offset).max(axis=(1, 2)) > min_offset
+    view_of = np.repeat(np.arange(len(texels.bounds) - 1), np.diff(texels.bounds))
+    for c0 in range(0, len(texels.lin), SAMPLE_CHUNK):
+        chunk = slice(c0, c0 + SAMPLE_CHUNK)
+        face = texels.face[chunk]
+        sel = np.flatnonzero(affected[face] & (view_of[chunk] == first[face]))
+        if len(sel) == 0:
+            continue
+        f = face[sel]
+        lin = texels.lin[chunk][sel]
+        p = texel_points(lin, width, f, texels.border[chunk][sel], corner_texel)
+        lam = barycentric(p, corner_texel[f]).astype(np.float32)
+        colour.reshape(-1, 3)[lin] += np.einsum("nk,nkc->nc", lam, corner_offset[f])

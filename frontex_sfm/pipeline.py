@@ -22,6 +22,7 @@ from .config.options import CheckOptions, ExportOptions, TextureOptions
 from .errors import FrontexError, InputFileError
 from .mesh.clean import check_mesh, face_areas_normals
 from .progress import StageTimer, log
+from .seams import seam_steps
 from .textured_mesh import TexturedMesh
 from .view_selection import select_views
 from .visibility import RayCaster, render_depth
@@ -249,6 +250,9 @@ def texture(scene: Scene, options: TextureOptions | None = None, **overrides) ->
                                   depth_tolerance=options.depth_tolerance)
         seen = candidates.best >= 0
         _check_frame(seen, depth_maps, scene.mesh_path)
+    with timer.stage("seams"):
+        candidates, correction, seams_report = seam_steps(views, depth_maps, vertices, faces, areas, candidates,
+                                                          options)
     with timer.stage("atlas"):
         if options.texel_size == "auto":
             texel_size = auto_texel_size(areas, candidates.pixels_per_unit[:, 0],
@@ -261,8 +265,18 @@ def texture(scene: Scene, options: TextureOptions | None = None, **overrides) ->
         log.info("atlas: %d charts on %d page(s) of %dx%d, %.4g units per texel (%s)", atlas.num_charts,
                  len(atlas.page_sizes), *atlas.page_sizes[0], texel_size, atlas.strategy)
     with timer.stage("baking"):
+        blend = None
+        if options.seam_blending:
+            from .seam_blending import SeamBlend
+
+            blend = SeamBlend(vertices, faces, candidates.best, len(views), texel_size,
+                              rings=options.seam_blend_rings, depth_tolerance=options.depth_tolerance)
         baked = bake(vertices, faces, atlas, candidates, views, depth_maps, gutter=options.gutter,
-                     depth_tolerance=options.depth_tolerance, strict=options.strict)
+                     depth_tolerance=options.depth_tolerance, strict=options.strict,
+                     correction=correction, blend=blend)
+        if blend is not None:
+            seams_report["seam_vertices_blended"] = blend.vertices_blended
+            seams_report["seam_offset_mean"] = round(blend.mean_offset, 3)
     total = time.perf_counter() - start
     report = {
         "faces": int(len(scene.faces)),
@@ -282,6 +296,7 @@ def texture(scene: Scene, options: TextureOptions | None = None, **overrides) ->
         "texels_per_photo": {v.name: int(n) for v, n in zip(views, baked.texels_per_view)},
         "seconds": {k: round(s, 3) for k, s in timer.seconds.items()} | {"total": round(total, 3)},
         "view_per_face": _view_per_face(len(scene.faces), kept, candidates.best),
+        "seams": seams_report,
     }
     if "check" in scene.notes:
         result = scene.notes["check"]

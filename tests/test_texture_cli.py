@@ -165,7 +165,7 @@ def test_timings_flag_adds_seconds_per_stage(pinhole_ws, tmp_path, cli):
                     ws / "meshed-poisson.ply", "-o", tmp_path, "-q", "--formats", "glb", "--timings")
     assert code == 0, err
     seconds = json.loads((tmp_path / "report.json").read_text())["seconds"]
-    assert set(seconds) == {"mesh check", "visibility", "view selection", "atlas", "baking", "total"}
+    assert set(seconds) == {"mesh check", "visibility", "view selection", "seams", "atlas", "baking", "total"}
     assert seconds["total"] >= sum(v for k, v in seconds.items() if k != "total") - 0.01
 
 

@@ -124,11 +124,12 @@ def occluded(tmp_path_factory):
 def test_occluder_is_not_painted_on_the_facade(occluded, depth_tolerance, must_pass):
     """With occlusion handled, the facade behind the pillar matches the truth; with the depth
     test disabled (a huge tolerance) the pillar gets painted on it and the same threshold
-    fails, which shows the threshold can fail."""
+    fails, which shows the threshold can fail. The photometric outlier test (which also
+    catches a pillar painted on a facade, tests/test_seams.py) is off: this is the depth test's."""
     scene, loaded = occluded
     hidden = scene.groups["occluded_face"]
     assert len(hidden) > 0 and scene.info["occluded_fraction"][hidden].max() > 0.2
-    mesh = texture(loaded, depth_tolerance=depth_tolerance)
+    mesh = texture(loaded, depth_tolerance=depth_tolerance, outlier_rejection=False)
     # Judge the facade alone: the model and the truth rendered without the pillar in the way
     # (the textured mesh keeps the input face order).
     keep = np.setdiff1d(np.arange(len(scene.faces)), scene.groups["occluder"])

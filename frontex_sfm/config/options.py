@@ -106,8 +106,28 @@ class TextureOptions(_Options):
     max_page_size: PositiveInt = Field(8192, description="largest atlas page side, texels")
     max_pages: PositiveInt = Field(4, description="with texel_size auto: at most this many pages")
     gutter: int = Field(4, ge=1, le=64, description="texels of padding around every chart, filled outward")
-    view_selection: Literal["best"] = Field(
-        "best", description="best: the best-scoring photo per face")
+    view_selection: Literal["best", "graphcut"] = Field(
+        "graphcut", description="best: the best-scoring photo per face; graphcut: view score traded "
+                                "against seams (alpha-expansion, labelling.py)")
+    seam_cost: float = Field(
+        2.0, ge=0.0, description="graphcut: view score (photo pixels^2) a seam costs per photo pixel of its length")
+    seam_colour_scale: PositiveFloat = Field(
+        10.0, description="graphcut: colour step across a seam (levels 0-255) that doubles its cost")
+    levelling: Literal["off", "gain_offset", "curve"] = Field(
+        "curve", description="colour levelling between photos before baking: a gain and offset, or a "
+                             "smooth tone curve, per photo and channel (levelling.py)")
+    seam_blending: bool = Field(False, description="spread the colour step left at seams over nearby faces "
+                                                   "(seam_blending.py; off by default: on the synthetic tests its "
+                                                   "per-vertex measurements are noisier than the step levelling leaves)")
+    seam_blend_rings: PositiveFloat = Field(
+        6.0, description="seam blending: the correction fades over about this many rings of faces")
+    outlier_rejection: bool = Field(
+        True, description="a photo that shows on a face what its other photos do not (a passer-by, a car) "
+                          "does not paint it (consistency.py)")
+    outlier_threshold: PositiveFloat = Field(
+        40.0, description="outliers: colour distance from the photos' median, levels 0-255")
+    outlier_min_fraction: float = Field(
+        0.1, gt=0.0, le=1.0, description="outliers: share of a face's samples a photo must be off at")
     score: Literal["area", "area_angle", "area_angle_border"] = Field(
         "area_angle_border", description="view score per face and photo; see view_selection.py")
     min_angle_cos: float = Field(0.1, ge=0.0, le=1.0,

@@ -1,0 +1,63 @@
+"""Photometric outliers: a photo that shows something on a face that the other photos of the
+face do not (a passer-by or a parked car in front of a facade, which the mesh does not contain,
+so the depth test cannot know) must not paint that face.
+
+For every sample point of a face seen by at least ``min_photos`` of its candidate photos, the
+levelled colours are compared with their per-channel median; a photo is off at the sample when
+its colour is more than ``threshold`` levels (0-255, largest channel difference) from the
+median. The median of three or more photos belongs to the majority, so a colour that only one
+photo sees is the one that is off. A candidate photo is rejected for a face when it is off at
+at least ``min_fraction`` of the face's tested samples; the face then takes its next photo.
+A face's last remaining candidate is never rejected.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .face_colours import FaceColours
+from .view_selection import ViewCandidates
+
+
+def photo_outliers(colours: FaceColours, levelled: np.ndarray, candidates: ViewCandidates, *,
+                   threshold: float = 40.0, min_fraction: float = 0.1, min_photos: int = 3) -> np.ndarray:
+    """(F, K) bool: candidate k of face f is a photometric outlier (module docstring).
+
+    Args:
+        colours: the face samples (for their faces).
+        levelled: (S, K, 3) the samples' colours after levelling (NaN: not seen).
+        candidates: the candidates the samples were read from.
+    """
+    n_faces, K = candidates.view.shape
+    valid = np.isfinite(levelled[:, :, 0]) & (candidates.view[colours.face] >= 0)
+    tested = valid.sum(axis=1) >= min_photos
+    out = np.zeros((n_faces, K), dtype=bool)
+    if not tested.any():
+        return out
+    c = levelled[tested]
+    v = valid[tested]
+    median = np.nanmedian(np.where(v[:, :, None], c, np.nan), axis=1)  # (T, 3)
+    off = (np.abs(c - median[:, None, :]).max(axis=2) > threshold) & v  # (T, K)
+    face = colours.face[tested]
+    for k in range(K):
+        n_tested = np.bincount(face, weights=v[:, k], minlength=n_faces)
+        n_off = np.bincount(face, weights=off[:, k], minlength=n_faces)
+        out[:, k] = (n_tested > 0) & (n_off >= min_fraction * np.maximum(n_tested, 1))
+    # Never leave a face without a photo.
+    has = candidates.view >= 0
+    left = (has & ~out).sum(axis=1)
+    out[left == 0] = False
+    return out & has
+
+
+def drop_candidates(candidates: ViewCandidates, rejected: np.ndarray) -> tuple[ViewCandidates, np.ndarray]:
+    """Candidates without the rejected ones, the rest moved up in their order (best first).
+
+    Returns the new candidates and the (F, K) column order (new column j = old column order[:, j]).
+    """
+    view = np.where(rejected, -1, candidates.view)
+    score = np.where(rejected, 0.0, candidates.score).astype(np.float32)
+    ppu = np.where(rejected, 0.0, candidates.pixels_per_unit).astype(np.float32)
+    order = np.argsort(view < 0, axis=1, kind="stable")  # kept first, in their order
+    take = lambda a: np.take_along_axis(a, order, axis=1)  # noqa: E731
+    return ViewCandidates(view=take(view), score=take(score), pixels_per_unit=take(ppu)), order
