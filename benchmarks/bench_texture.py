@@ -14,6 +14,7 @@ memory (ru_maxrss of the child) is measured alone. Prints one line of figures pe
     python benchmarks/bench_texture.py                 # both scenes
     python benchmarks/bench_texture.py --scene building
     python benchmarks/bench_texture.py --scene million --views 10 30   # memory vs photos
+    python benchmarks/bench_texture.py --scene million --flags "--view-selection best --levelling off --no-outlier-rejection"
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ import argparse
 import json
 import os
 import resource
+import shlex
 import subprocess
 import sys
 import tempfile
@@ -66,6 +68,7 @@ def main() -> None:
     parser.add_argument("--views", type=int, nargs="+", help="photo counts to run (default 10 / 30)")
     parser.add_argument("--cache", default=os.path.join(tempfile.gettempdir(), "frontex_bench"))
     parser.add_argument("--formats", nargs="+", default=["glb"], help="export formats timed (default glb)")
+    parser.add_argument("--flags", default="", help='extra texturing flags, e.g. "--view-selection best --levelling off"')
     args = parser.parse_args()
     root = Path(args.cache)
     root.mkdir(parents=True, exist_ok=True)
@@ -73,10 +76,10 @@ def main() -> None:
     for name in scenes:
         for n_views in args.views or ([10] if name == "building" else [30]):
             ws = make_workspace(name, root, n_views)
-            r = run_texturing(ws, ["--formats", *args.formats])
+            r = run_texturing(ws, ["--formats", *args.formats, *shlex.split(args.flags)])
             rep = r["report"]
             stages = " ".join(f"{k}={v:.2f}s" for k, v in rep["seconds"].items())
-            print(f"{name}: {rep['faces']} faces, {n_views} photos, {rep['pages']} page(s) of "
+            print(f"{name}{' ' + args.flags if args.flags else ''}: {rep['faces']} faces, {n_views} photos, {rep['pages']} page(s) of "
                   f"{rep['page_size'][0]}x{rep['page_size'][1]}, {rep['charts']} charts ({rep['chart_strategy']}), "
                   f"texel {rep['texel_size']:.4g}; wall {r['wall_s']:.1f} s (incl. start-up and export), "
                   f"peak {r['peak_gb']:.2f} GB{' (not above an earlier run)' if r['peak_is_max_so_far'] else ''}; "
