@@ -8,10 +8,9 @@ All renderers share one pipeline:
 2. rays through them by the FULL camera model (``pycolmap.Camera.cam_from_img`` gives normalised
    camera coordinates (x, y) -> direction (x, y, 1) in the camera frame -> world with R^T), so a
    distorted camera renders real distortion;
-3. first hit by Embree (the ``embreex`` scene that trimesh's RayMeshIntersector wraps, called
-   directly: ``intersects_id`` copies and rescales every ray batch, which cost more than the
-   casting), then the hit point and barycentric coordinates recomputed in float64 on the hit
-   triangle (Embree works in float32; the float64 point lies on the ray to ~1e-12 relative);
+3. first hit by Embree (the product's own caster, :class:`frontex_sfm.visibility.RayCaster`), then
+   the hit point and barycentric coordinates recomputed in float64 on the hit triangle (Embree
+   works in float32; the float64 point lies on the ray to ~1e-12 relative);
 4. a colour per sample (texture field, atlas page, or source photo);
 5. a box filter over the s x s sub-samples, then quantisation to uint8.
 
@@ -31,10 +30,9 @@ from typing import TYPE_CHECKING, Callable, Mapping, Sequence
 import cv2
 import numpy as np
 import pycolmap
-from embreex import rtcore_scene
-from embreex.mesh_construction import TriangleMesh
 
 from ..cameras.view import View, project_points
+from ..visibility import RayCaster
 
 if TYPE_CHECKING:  # pragma: no cover
     from .scenes import SyntheticScene
@@ -84,13 +82,9 @@ class MeshCaster:
     def __init__(self, vertices: np.ndarray, faces: np.ndarray):
         self.vertices = np.ascontiguousarray(vertices, dtype=np.float64).reshape(-1, 3)
         self.faces = np.ascontiguousarray(faces, dtype=np.int64).reshape(-1, 3)
-        # Embree works in float32: shift the mesh to its bounding-box corner so coordinates are
-        # small (the same trick trimesh's RayMeshIntersector uses). Hits are refined in float64.
-        self._shift = self.vertices.min(axis=0) if len(self.vertices) else np.zeros(3)
-        self._scene = rtcore_scene.EmbreeScene()
-        if len(self.faces):
-            TriangleMesh(scene=self._scene, vertices=(self.vertices - self._shift).astype(np.float32),
-                         indices=self.faces.astype(np.int32))
+        # First hits by the product's own Embree caster (shifted to the centroid for float32);
+        # hits are refined here in float64 (points and barycentrics).
+        self._rays = RayCaster(self.vertices, self.faces) if len(self.faces) else None
         tri = self.vertices[self.faces]
         self._v0 = tri[:, 0]
         self._e1 = tri[:, 1] - tri[:, 0]
@@ -130,11 +124,7 @@ class MeshCaster:
                  RayHits(np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3))))
         if n == 0 or self.num_faces == 0:
             return empty
-        # First hit only (what RayMeshIntersector.intersects_id(multiple_hits=False) does, without
-        # its per-call copies, which cost more than the ray casting itself here).
-        o32 = np.empty((n, 3), dtype=np.float32)
-        o32[:] = (origins - self._shift).astype(np.float32)
-        query = np.asarray(self._scene.run(o32, d.astype(np.float32)))
+        query, _ = self._rays.first_hit(origins if single else origins.reshape(-1, 3), d)
         ray = np.flatnonzero(query >= 0)
         if len(ray) == 0:
             return empty
