@@ -262,38 +262,25 @@ def read_photo(view: View) -> np.ndarray:
     return cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
 
 
-def fill_empty(page: np.ndarray, painted: np.ndarray, gutter: int) -> np.ndarray:
-    """Fill texels not painted: ``gutter`` rings outward by neighbour averages, the rest pull-push.
+def fill_empty(page: np.ndarray, painted: np.ndarray) -> np.ndarray:
+    """Give every texel not painted the colour of the nearest painted texel.
+
+    The gutters around the charts (and everything beyond them) thus continue the charts' border
+    colours outward, so bilinear filtering and mipmaps never read an empty texel. One call of
+    OpenCV's distance transform with labels (DIST_LABEL_PIXEL numbers the painted texels in
+    raster order) does it for a whole page.
 
     Args:
         page: (H, W, 3) float32 colours (garbage where not painted).
         painted: (H, W) bool.
     """
-    colour = np.where(painted[:, :, None], page, 0).astype(np.float32)
-    weight = painted.astype(np.float32)
-    kernel = np.ones((3, 3), np.float32)
-    for _ in range(gutter):  # exact neighbour averages near the charts
-        s = cv2.filter2D(colour, -1, kernel, borderType=cv2.BORDER_CONSTANT)
-        w = cv2.filter2D(weight, -1, kernel, borderType=cv2.BORDER_CONSTANT)
-        grow = (weight == 0) & (w > 0)
-        colour[grow] = s[grow] / w[grow, None]
-        weight[grow] = 1.0
-    if (weight == 0).any():
-        colour = _pull_push(colour, weight)
-    return colour
-
-
-def _pull_push(colour: np.ndarray, weight: np.ndarray) -> np.ndarray:
-    """Fill zero-weight texels from coarser averages (pull-push), keep weighted ones as they are."""
-    if min(colour.shape[:2]) <= 1 or weight.min() > 0:
-        return colour
-    h, w = weight.shape
-    small_w = cv2.resize(weight, ((w + 1) // 2, (h + 1) // 2), interpolation=cv2.INTER_AREA)
-    small_c = cv2.resize(colour * weight[:, :, None], ((w + 1) // 2, (h + 1) // 2), interpolation=cv2.INTER_AREA)
-    small_c = np.where(small_w[:, :, None] > 0, small_c / np.maximum(small_w, 1e-12)[:, :, None], 0)
-    coarse = _pull_push(small_c.astype(np.float32), (small_w > 0).astype(np.float32))
-    up = cv2.resize(coarse, (w, h), interpolation=cv2.INTER_LINEAR)
-    return np.where(weight[:, :, None] > 0, colour, up).astype(np.float32)
+    if painted.all():
+        return page
+    if not painted.any():
+        return np.zeros_like(page)
+    _, label = cv2.distanceTransformWithLabels((~painted).astype(np.uint8), cv2.DIST_L2, 3,
+                                               labelType=cv2.DIST_LABEL_PIXEL)
+    return page[painted][label - 1]
 
 
 @dataclass
@@ -344,7 +331,7 @@ def assign_views(face_map: np.ndarray, border_map: np.ndarray, A, b, corner_texe
 
 
 def bake(vertices: np.ndarray, faces: np.ndarray, atlas: Atlas, candidates: ViewCandidates,
-         views: list[View], depth_maps: list[DepthMap], *, gutter: int = 4,
+         views: list[View], depth_maps: list[DepthMap], *,
          depth_tolerance: float = 0.01, strict: bool = False, correction=None, blend=None) -> BakeResult:
     """Paint all pages (see module docstring).
 
@@ -414,7 +401,7 @@ def bake(vertices: np.ndarray, faces: np.ndarray, atlas: Atlas, candidates: View
             _add_seam_offsets(colours[page_index], texels, atlas.page_sizes[page_index][0], atlas.corner_texel,
                               corner_offset, first)
     for page_index in range(len(atlas.page_sizes)):
-        filled = fill_empty(colours[page_index], painted[page_index], gutter)
+        filled = fill_empty(colours[page_index], painted[page_index])
         result.pages.append(np.clip(np.rint(filled), 0, 255).astype(np.uint8))
     return result
 

@@ -271,7 +271,7 @@ def texture(scene: Scene, options: TextureOptions | None = None, **overrides) ->
 
             blend = SeamBlend(vertices, faces, candidates.best, len(views), texel_size,
                               rings=options.seam_blend_rings, depth_tolerance=options.depth_tolerance)
-        baked = bake(vertices, faces, atlas, candidates, views, depth_maps, gutter=options.gutter,
+        baked = bake(vertices, faces, atlas, candidates, views, depth_maps,
                      depth_tolerance=options.depth_tolerance, strict=options.strict,
                      correction=correction, blend=blend)
         if blend is not None:

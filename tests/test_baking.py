@@ -124,12 +124,15 @@ def test_trilinear_sampling_is_exact_on_ramps_and_averages_fine_detail():
     assert np.abs(point - 127.5).mean() > 20.0  # point sampling would alias
 
 
-def test_fill_empty_fills_gutters_from_the_charts():
-    page = np.zeros((32, 32, 3), dtype=np.float32)
-    painted = np.zeros((32, 32), dtype=bool)
+def test_fill_empty_continues_each_chart_outward():
+    page = np.zeros((40, 40, 3), dtype=np.float32)
+    painted = np.zeros((40, 40), dtype=bool)
     page[8:16, 8:16] = [200, 50, 10]
-    painted[8:16, 8:16] = True
-    out = fill_empty(page, painted, gutter=4)
-    assert np.isfinite(out).all()
-    np.testing.assert_allclose(out[4:20, 4:20], np.broadcast_to([200, 50, 10], (16, 16, 3)), atol=1e-3)
-    np.testing.assert_allclose(out[8:16, 8:16], page[8:16, 8:16])
+    page[8:16, 24:32] = [10, 60, 250]
+    painted[8:16, 8:16] = painted[8:16, 24:32] = True
+    out = fill_empty(page, painted)
+    np.testing.assert_array_equal(out[painted], page[painted])
+    # Gutter rings take the colour of their own chart, up to the midline between the charts.
+    np.testing.assert_allclose(out[4:20, 4:20], np.broadcast_to([200, 50, 10], (16, 16, 3)))
+    np.testing.assert_allclose(out[4:20, 21:36], np.broadcast_to([10, 60, 250], (16, 15, 3)))
+    assert np.isfinite(out).all() and (out.sum(axis=2) > 0).all()
