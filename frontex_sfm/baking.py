@@ -292,6 +292,8 @@ class _PageTexels:
     border: np.ndarray  # (N,) bool, centre outside the face (sample point clamped onto it)
     bounds: np.ndarray  # (n_views + 1,) start of each photo's run in lin
     unseen: int
+    unseen_face_lin: np.ndarray  # (M,) texels of faces that no photo sees at all
+    unseen_face_chart: np.ndarray  # (M,) their face, then (in bake) their chart
 
 
 def assign_views(face_map: np.ndarray, border_map: np.ndarray, A, b, corner_texel: np.ndarray,
@@ -326,8 +328,12 @@ def assign_views(face_map: np.ndarray, border_map: np.ndarray, A, b, corner_texe
     bounds = np.searchsorted(view_of[order], np.arange(-1, len(views) + 1))
     unseen = int(bounds[1] - bounds[0])
     keep = order[bounds[1]:]
+    none = order[:bounds[1]]
+    unseen_face = candidates.view[face_all[none], 0] < 0
     return _PageTexels(lin=lin_all[keep], face=face_all[keep], border=border_all[keep],
-                       bounds=bounds[1:] - bounds[1], unseen=unseen), fallback
+                       bounds=bounds[1:] - bounds[1], unseen=unseen,
+                       unseen_face_lin=lin_all[none][unseen_face],
+                       unseen_face_chart=face_all[none][unseen_face]), fallback
 
 
 def bake(vertices: np.ndarray, faces: np.ndarray, atlas: Atlas, candidates: ViewCandidates,
@@ -402,6 +408,7 @@ def bake(vertices: np.ndarray, faces: np.ndarray, atlas: Atlas, candidates: View
                               corner_offset, first)
     for page_index in range(len(atlas.page_sizes)):
         filled = fill_empty(colours[page_index], painted[page_index])
+        _flatten_unseen_charts(filled, pages_texels[page_index], atlas.chart_of_face)
         result.pages.append(np.clip(np.rint(filled), 0, 255).astype(np.uint8))
     return result
 
@@ -424,3 +431,18 @@ def _add_seam_offsets(colour: np.ndarray, texels: _PageTexels, width: int, corne
         p = texel_points(lin, width, f, texels.border[chunk][sel], corner_texel)
         lam = barycentric(p, corner_texel[f]).astype(np.float32)
         colour.reshape(-1, 3)[lin] += np.einsum("nk,nkc->nc", lam, corner_offset[f])
+
+
+def _flatten_unseen_charts(page: np.ndarray, texels: _PageTexels, chart_of_face: np.ndarray) -> None:
+    """Give the charts of faces that no photo sees one flat colour each, the mean of what the
+    nearest-texel fill put there: streaks continued from a neighbouring chart would look like a
+    texture on a surface nobody photographed (a building's roof seen from the street)."""
+    lin = texels.unseen_face_lin
+    if len(lin) == 0:
+        return
+    chart = chart_of_face[texels.unseen_face_chart]
+    flat = page.reshape(-1, 3)
+    ids, inverse = np.unique(chart, return_inverse=True)
+    counts = np.bincount(inverse, minlength=len(ids)).astype(np.float64)
+    mean = np.stack([np.bincount(inverse, flat[lin, c], len(ids)) for c in range(3)], axis=1) / counts[:, None]
+    flat[lin] = mean[inverse]

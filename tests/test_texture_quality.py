@@ -272,3 +272,30 @@ def test_several_pages_and_exports_of_a_real_run(oblique_building, tmp_path):
         pytest.skip(missing)
     report = gltf_validator.validate(files["glb"])
     assert report["issues"]["numErrors"] == 0, gltf_validator.error_messages(report)
+
+
+def test_faces_no_photo_sees_are_flat_and_small(oblique_building):
+    """The building's footprint (never photographed) gets few texels and one flat colour per
+    chart, not streaks continued from a photographed neighbour."""
+    scene, _, mesh, _ = oblique_building
+    view_per_face = np.asarray(mesh.report["view_per_face"])
+    unseen = np.flatnonzero(view_per_face < 0)
+    assert set(scene.groups["bottom"]) <= set(unseen)
+    bary = np.array([[1 / 3, 1 / 3, 1 / 3], [0.6, 0.2, 0.2], [0.2, 0.6, 0.2], [0.2, 0.2, 0.6]])
+    page_area = {}
+    for f in scene.groups["bottom"]:
+        page = mesh.pages[mesh.face_page[f]]
+        h, w = page.shape[:2]
+        uv = bary @ mesh.uvs[mesh.faces[f]]
+        px = page[(uv[:, 1] * h).astype(int), (uv[:, 0] * w).astype(int)].astype(float)
+        assert np.ptp(px, axis=0).max() <= 2.0
+        corners = mesh.uvs[mesh.faces[f]] * [w, h]
+        e1, e2 = corners[1] - corners[0], corners[2] - corners[0]
+        page_area[f] = 0.5 * abs(e1[0] * e2[1] - e1[1] * e2[0])
+    seen = np.flatnonzero(view_per_face >= 0)
+    areas = 0.5 * np.linalg.norm(np.cross(*(scene.vertices[scene.faces[:, k]] - scene.vertices[scene.faces[:, 0]]
+                                              for k in (1, 2))), axis=1)
+    texels_per_m2 = {f: page_area[f] / areas[f] for f in page_area}
+    density_seen = (mesh.report["texel_size"]) ** -2
+    assert max(texels_per_m2.values()) < 0.05 * density_seen
+    assert len(seen) > 0
