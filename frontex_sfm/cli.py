@@ -1,4 +1,4 @@
-"""``frontex`` command line: a thin layer over the pipeline functions.
+"""frontex: texture meshes from photos with front-texture maps (a thin layer over the pipeline functions).
 
 Every sub-command lives in ``frontex_sfm.commands.<name>`` with ``add_arguments(parser)`` and
 ``main(args) -> int``. User mistakes (:class:`FrontexError`) print one paragraph, exit status 2.
