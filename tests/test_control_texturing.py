@@ -17,15 +17,6 @@ from frontex_sfm.synthetic import building_scene, cast_pixels, look_at, psnr, re
 W, H = 640, 480
 
 
-def _random_rotation(rng):
-    q = rng.normal(size=4)
-    q /= np.linalg.norm(q)
-    w, x, y, z = q
-    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
-
-
 @pytest.fixture(scope="module")
 def cad_and_sfm(tmp_path_factory):
     rng = np.random.default_rng(7)
@@ -34,7 +25,8 @@ def cad_and_sfm(tmp_path_factory):
     write_colmap_workspace(scene, root, supersample=2)
     # The SfM model lives in an arbitrary frame: X_sfm = s R X_cad + t.
     rec = pycolmap.Reconstruction(str(root / "sparse" / "0"))
-    sfm_from_cad = pycolmap.Sim3d(0.37, pycolmap.Rotation3d(_random_rotation(rng)), np.array([120.0, -45.0, 300.0]))
+    q = rng.normal(size=4)
+    sfm_from_cad = pycolmap.Sim3d(0.37, pycolmap.Rotation3d(q / np.linalg.norm(q)), np.array([120.0, -45.0, 300.0]))
     rec.transform(sfm_from_cad)
     (root / "sfm").mkdir()
     rec.write(str(root / "sfm"))

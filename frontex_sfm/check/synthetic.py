@@ -16,8 +16,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import pycolmap
+from scipy.spatial.transform import Rotation
 
 from ..cameras.view import View, make_view, project_points
+from ..synthetic.scenes import look_at
 
 WIDTH, HEIGHT = 1600, 1200
 
@@ -87,29 +89,8 @@ def building_control_points() -> dict[str, np.ndarray]:
     return {f"P{i + 1:02d}": np.asarray(p, dtype=np.float64) for i, p in enumerate(pts)}
 
 
-def _look_at(center: np.ndarray, target: np.ndarray) -> np.ndarray:
-    """Rotation cam_from_world of a camera at `center` looking at `target`, image +Y pointing down
-    (world +Z up)."""
-    z = target - center
-    z /= np.linalg.norm(z)
-    x = np.cross(z, [0.0, 0.0, 1.0])
-    x /= np.linalg.norm(x)
-    y = np.cross(z, x)
-    return np.stack([x, y, z])
-
-
 def _small_rotation(rng: np.random.Generator, sigma_deg: float) -> np.ndarray:
-    w = np.deg2rad(sigma_deg) * rng.standard_normal(3)
-    return _rotvec_to_matrix(w)
-
-
-def _rotvec_to_matrix(w: np.ndarray) -> np.ndarray:
-    angle = float(np.linalg.norm(w))
-    if angle < 1e-15:
-        return np.eye(3)
-    k = w / angle
-    K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
-    return np.eye(3) + np.sin(angle) * K + (1 - np.cos(angle)) * K @ K
+    return Rotation.from_rotvec(np.deg2rad(sigma_deg) * rng.standard_normal(3)).as_matrix()
 
 
 def random_similarity(rng: np.random.Generator) -> pycolmap.Sim3d:
@@ -165,7 +146,7 @@ def make_check_scene(
         azimuth = 2 * np.pi * k / n_photos + rng.uniform(-0.2, 0.2)
         radius = rng.uniform(18.0, 26.0)
         centre = np.array([radius * np.cos(azimuth), radius * np.sin(azimuth), rng.uniform(1.5, 9.0)])
-        R = _small_rotation(rng, 2.0) @ _look_at(centre, target + rng.uniform(-1, 1, 3))
+        R = _small_rotation(rng, 2.0) @ look_at(centre, target + rng.uniform(-1, 1, 3))[0]
         t = -R @ centre
         f = rng.uniform(1300.0, 1800.0)
         cx, cy = WIDTH / 2 + rng.uniform(-15, 15), HEIGHT / 2 + rng.uniform(-15, 15)
@@ -205,7 +186,7 @@ def make_check_scene(
         centre = centre + colmap_from_control.scale * centre_noise_m * rng.standard_normal(3)
         if k in wrong_rotation:
             axis = rng.standard_normal(3)
-            R = _rotvec_to_matrix(np.deg2rad(wrong_rotation[k]) * axis / np.linalg.norm(axis)) @ R
+            R = Rotation.from_rotvec(np.deg2rad(wrong_rotation[k]) * axis / np.linalg.norm(axis)).as_matrix() @ R
             faulty[view.name] = f"rotation off by {wrong_rotation[k]:g} deg"
         params = np.array(view.camera.params, dtype=np.float64)
         if k in wrong_focal:
