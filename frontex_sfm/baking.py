@@ -47,7 +47,6 @@ class BakeResult:
         texels_unseen: chart texels that no photo sees (filled from painted neighbours).
         texels_fallback: texels painted from a photo other than their face's best (best one hidden).
         texels_per_view: (n_views,) int64 texels painted by each photo.
-        face_view_used: (F,) int64 photo that painted most of each face's texels (-1 none).
         skipped_photos: names of photos that could not be read.
     """
 
@@ -293,7 +292,7 @@ class _PageTexels:
     bounds: np.ndarray  # (n_views + 1,) start of each photo's run in lin
     unseen: int
     unseen_face_lin: np.ndarray  # (M,) texels of faces that no photo sees at all
-    unseen_face_chart: np.ndarray  # (M,) their face, then (in bake) their chart
+    unseen_face_id: np.ndarray  # (M,) their face
 
 
 def assign_views(face_map: np.ndarray, border_map: np.ndarray, A, b, corner_texel: np.ndarray,
@@ -333,7 +332,7 @@ def assign_views(face_map: np.ndarray, border_map: np.ndarray, A, b, corner_texe
     return _PageTexels(lin=lin_all[keep], face=face_all[keep], border=border_all[keep],
                        bounds=bounds[1:] - bounds[1], unseen=unseen,
                        unseen_face_lin=lin_all[none][unseen_face],
-                       unseen_face_chart=face_all[none][unseen_face]), fallback
+                       unseen_face_id=face_all[none][unseen_face]), fallback
 
 
 def bake(vertices: np.ndarray, faces: np.ndarray, atlas: Atlas, candidates: ViewCandidates,
@@ -440,7 +439,7 @@ def _flatten_unseen_charts(page: np.ndarray, texels: _PageTexels, chart_of_face:
     lin = texels.unseen_face_lin
     if len(lin) == 0:
         return
-    chart = chart_of_face[texels.unseen_face_chart]
+    chart = chart_of_face[texels.unseen_face_id]
     flat = page.reshape(-1, 3)
     ids, inverse = np.unique(chart, return_inverse=True)
     counts = np.bincount(inverse, minlength=len(ids)).astype(np.float64)

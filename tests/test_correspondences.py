@@ -82,11 +82,7 @@ def test_csv_without_size_columns_and_relative_paths(tmp_path):
      "  - image: a.jpg\n    points: {A: [1, 2]}\n", 6, "appears twice"),
 ])
 def test_yaml_errors_name_the_line(tmp_path, text, line, words):
-    p = _write(tmp_path, "bad.yaml", text)
-    with pytest.raises(InputFileError) as err:
-        load_correspondences(p)
-    msg = str(err.value)
-    assert str(p) in msg and f"line {line}" in msg and words in msg, msg
+    _errors_name_the_line(tmp_path, "bad.yaml", text, line, words)
 
 
 @pytest.mark.parametrize("text,line,words", [
@@ -98,7 +94,11 @@ def test_yaml_errors_name_the_line(tmp_path, text, line, words):
     ("photo,point_id,X,Y,Z,u,v,width,height\na.jpg,P,1,2,3,4,5,640,-1\n", 2, "positive"),
 ])
 def test_csv_errors_name_the_line(tmp_path, text, line, words):
-    p = _write(tmp_path, "bad.csv", text)
+    _errors_name_the_line(tmp_path, "bad.csv", text, line, words)
+
+
+def _errors_name_the_line(tmp_path, name, text, line, words):
+    p = _write(tmp_path, name, text)
     with pytest.raises(InputFileError) as err:
         load_correspondences(p)
     msg = str(err.value)
