@@ -15,17 +15,17 @@ from pathlib import Path
 
 import numpy as np
 
-from .atlas import auto_texel_size, build_atlas
-from .baking import bake
+from .texturing.atlas import auto_texel_size, build_atlas
+from .texturing.baking import bake
 from .cameras.view import View
 from .config.options import CheckOptions, ExportOptions, TextureOptions
 from .errors import FrontexError, InputFileError
 from .mesh.clean import check_mesh, face_areas_normals
 from .progress import StageTimer, log
-from .seams import seam_steps
+from .texturing.seams import seam_steps
 from .textured_mesh import TexturedMesh
-from .view_selection import select_views
-from .visibility import RayCaster, render_depth
+from .texturing.view_selection import select_views
+from .texturing.visibility import RayCaster, render_depth
 
 MIN_SEEN_FRACTION = 0.05  # below this share of faces seen, the mesh is probably in another frame
 MIN_COVERAGE = 0.005  # ... or when it covers less than this share of every photo
@@ -55,7 +55,7 @@ def photo_problem(view: View) -> str | None:
 
     Reads the image header only (Pillow), so checking every photo before the run is cheap;
     formats Pillow does not know are decoded with OpenCV instead. The size is the stored one
-    (EXIF orientation ignored, as COLMAP and :func:`frontex_sfm.baking.read_photo` do).
+    (EXIF orientation ignored, as COLMAP and :func:`frontex_sfm.texturing.baking.read_photo` do).
     """
     path = view.image_path
     if path is None:
@@ -267,7 +267,7 @@ def texture(scene: Scene, options: TextureOptions | None = None, **overrides) ->
     with timer.stage("baking"):
         blend = None
         if options.seam_blending:
-            from .seam_blending import SeamBlend
+            from .texturing.seam_blending import SeamBlend
 
             blend = SeamBlend(vertices, faces, candidates.best, len(views), texel_size,
                               rings=options.seam_blend_rings, depth_tolerance=options.depth_tolerance)

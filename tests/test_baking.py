@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from frontex_sfm.baking import (
+from frontex_sfm.texturing.baking import (
     build_pyramid,
     clamp_to_triangles,
     face_affine_maps,

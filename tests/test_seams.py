@@ -20,9 +20,9 @@ import pytest
 import trimesh
 
 from frontex_sfm.cameras.view import make_view
-from frontex_sfm.labelling import _Energy, _expand, graphcut_labels, put_first, shared_edges
-from frontex_sfm.levelling import ColourCorrection, estimate_levelling
-from frontex_sfm.face_colours import FaceColours
+from frontex_sfm.texturing.labelling import _Energy, _expand, graphcut_labels, put_first, shared_edges
+from frontex_sfm.texturing.levelling import ColourCorrection, estimate_levelling
+from frontex_sfm.texturing.face_colours import FaceColours
 from frontex_sfm.pipeline import load_scene, texture
 from frontex_sfm.synthetic import (
     Photometric,
@@ -36,7 +36,7 @@ from frontex_sfm.synthetic import (
     sharpness,
     write_colmap_workspace,
 )
-from frontex_sfm.view_selection import ViewCandidates
+from frontex_sfm.texturing.view_selection import ViewCandidates
 
 W, H = 480, 360
 PHOTO_W, PHOTO_H = 800, 600
@@ -117,7 +117,7 @@ def _quality(scene, mesh, faces_of_interest=None):
 def _model_colours(mesh, face: np.ndarray, points: np.ndarray) -> np.ndarray:
     """(N, 3) colours of the textured model at 3D points on faces ``face`` (bilinear in the atlas)."""
     from frontex_sfm.synthetic import bilinear
-    from frontex_sfm.seam_blending import barycentric
+    from frontex_sfm.texturing.sampling import barycentric
 
     corners = mesh.vertices[mesh.faces[face]]  # (N, 3, 3)
     e1, e2 = corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0]
@@ -366,7 +366,7 @@ def test_levelling_recovers_gains_and_offsets():
 def test_seam_blend_closes_a_step_and_fades():
     """A flat grid painted half from photo 0, half from photo 1 whose colours differ by 20
     levels at the seam: the offsets close the step at the seam and fade away from it."""
-    from frontex_sfm.seam_blending import SeamBlend
+    from frontex_sfm.texturing.seam_blending import SeamBlend
 
     n = 32
     xs, ys = np.meshgrid(np.arange(n + 1.0), np.arange(n + 1.0))

@@ -6,11 +6,11 @@ import types
 
 import numpy as np
 
-from frontex_sfm import view_selection as vs
+from frontex_sfm.texturing import view_selection as vs
 from frontex_sfm.cameras.view import make_view
 from frontex_sfm.mesh.clean import face_areas_normals
 from frontex_sfm.synthetic import look_at
-from frontex_sfm.visibility import RayCaster, render_depth
+from frontex_sfm.texturing.visibility import RayCaster, render_depth
 
 
 def test_top_k_merge_equals_a_full_sort(monkeypatch):

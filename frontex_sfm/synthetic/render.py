@@ -8,7 +8,7 @@ All renderers share one pipeline:
 2. rays through them by the FULL camera model (``pycolmap.Camera.cam_from_img`` gives normalised
    camera coordinates (x, y) -> direction (x, y, 1) in the camera frame -> world with R^T), so a
    distorted camera renders real distortion;
-3. first hit by Embree (the product's own caster, :class:`frontex_sfm.visibility.RayCaster`), then
+3. first hit by Embree (the product's own caster, :class:`frontex_sfm.texturing.visibility.RayCaster`), then
    the hit point and barycentric coordinates recomputed in float64 on the hit triangle (Embree
    works in float32; the float64 point lies on the ray to ~1e-12 relative);
 4. a colour per sample (texture field, atlas page, or source photo);
@@ -32,7 +32,7 @@ import numpy as np
 import pycolmap
 
 from ..cameras.view import View, project_points
-from ..visibility import RayCaster
+from ..texturing.visibility import RayCaster
 
 if TYPE_CHECKING:  # pragma: no cover
     from .scenes import SyntheticScene

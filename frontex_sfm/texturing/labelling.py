@@ -27,8 +27,8 @@ from __future__ import annotations
 import maxflow
 import numpy as np
 
-from .atlas import face_adjacency
-from .progress import log
+from .adjacency import face_adjacency
+from ..progress import log
 from .view_selection import ViewCandidates
 
 COLOUR_CAP = 4.0  # the colour factor of the smoothness term is truncated here (keeps V a metric)

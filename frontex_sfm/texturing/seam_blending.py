@@ -20,8 +20,9 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.linalg import cg
 
-from .cameras.view import View, project_points
-from .progress import log
+from ..cameras.view import View, project_points
+from ..progress import log
+from .sampling import sample_trilinear
 from .visibility import DepthMap, points_visible
 
 
@@ -94,7 +95,6 @@ class SeamBlend:
                correct) -> None:
         """Read the seam points in photo ``view_index`` (its pyramid, full resolution) for the
         nodes of that photo; ``correct(view_index, rgb)`` is the global levelling (or None)."""
-        from .baking import sample_trilinear
 
         sel = np.flatnonzero(self.node_label[self.pair_node] == view_index)
         if len(sel) == 0:
@@ -197,13 +197,4 @@ class SeamBlend:
         return out
 
 
-def barycentric(p: np.ndarray, tri: np.ndarray) -> np.ndarray:
-    """(N, 3) barycentric coordinates of points p (N, 2) in triangles tri (N, 3, 2), clipped to >= 0."""
-    e1, e2 = tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
-    d = p - tri[:, 0]
-    det = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
-    det = np.where(np.abs(det) > 1e-12, det, 1e-12)
-    l1 = (d[:, 0] * e2[:, 1] - d[:, 1] * e2[:, 0]) / det
-    l2 = (e1[:, 0] * d[:, 1] - e1[:, 1] * d[:, 0]) / det
-    lam = np.clip(np.stack([1 - l1 - l2, l1, l2], axis=1), 0.0, None)
-    return lam / np.maximum(lam.sum(axis=1, keepdims=True), 1e-12)
+#END

@@ -18,9 +18,9 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from .baking import build_pyramid, sample_trilinear
-from .cameras.view import View
-from .progress import log
+from ..cameras.view import View
+from ..progress import log
+from .sampling import build_pyramid, sample_trilinear
 from .view_selection import ViewCandidates
 from .visibility import DepthMap, points_visible
 

@@ -9,12 +9,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from .config.options import TextureOptions
+from ..config.options import TextureOptions
 from .consistency import drop_candidates, photo_outliers
 from .face_colours import sample_face_colours
 from .labelling import graphcut_labels, put_first
 from .levelling import estimate_levelling
-from .progress import StageTimer, log
+from ..progress import StageTimer, log
 
 
 def seam_steps(views, depth_maps, vertices, faces, areas, candidates, options: TextureOptions):

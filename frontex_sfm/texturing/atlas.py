@@ -23,8 +23,9 @@ import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
-from .errors import FrontexError
-from .progress import log
+from ..errors import FrontexError
+from ..progress import log
+from .adjacency import face_adjacency
 
 PACKING_EFFICIENCY = 0.6  # fraction of a page charts fill, for sizing; measured 0.6-0.8
 UNSEEN_SCALE = 0.125  # faces no photo sees get charts at 1/8 of the texel density (1/64 of the texels)
@@ -174,16 +175,6 @@ def _direction_bins() -> np.ndarray:
     d = np.array([(x, y, z) for x in (-1, 0, 1) for y in (-1, 0, 1) for z in (-1, 0, 1) if (x, y, z) != (0, 0, 0)],
                  dtype=np.float64)
     return d / np.linalg.norm(d, axis=1, keepdims=True)
-
-
-def face_adjacency(faces: np.ndarray) -> np.ndarray:
-    """(E, 2) pairs of faces that share an edge (non-manifold edges give every pair)."""
-    edges = np.sort(faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
-    owner = np.repeat(np.arange(len(faces)), 3)
-    order = np.lexsort((edges[:, 1], edges[:, 0]))
-    edges, owner = edges[order], owner[order]
-    same = (edges[1:] == edges[:-1]).all(axis=1)
-    return np.stack([owner[:-1][same], owner[1:][same]], axis=1)
 
 
 def _connected_charts(faces: np.ndarray, group: np.ndarray) -> np.ndarray:

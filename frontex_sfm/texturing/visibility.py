@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from .cameras.view import View, cam_to_img, world_to_cam
+from ..cameras.view import View, cam_to_img, world_to_cam
 
 from embreex import rtcore_scene
 from embreex.mesh_construction import TriangleMesh

@@ -23,8 +23,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .cameras.view import View, project_points
-from .progress import log
+from ..cameras.view import View, project_points
+from ..progress import log
 from .visibility import DepthMap, points_visible
 
 # Barycentric weights of the sample points of a face: centroid and halfway to each vertex.

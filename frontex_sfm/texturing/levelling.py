@@ -30,7 +30,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from .face_colours import FaceColours
-from .progress import log
+from ..progress import log
 from .view_selection import ViewCandidates
 
 CLIP_LOW, CLIP_HIGH = 3.0, 252.0  # samples outside these levels may be clipped by the camera

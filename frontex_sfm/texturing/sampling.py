@@ -1,0 +1,69 @@
+"""Photo sampling shared by the texturing steps: a Gaussian pyramid per photo, trilinear samples
+at a footprint, and barycentric coordinates in 2-D triangles.
+
+Pixel conventions: COLMAP pixel coordinates (the centre of pixel (i, j) at (i + 0.5, j + 0.5))
+in, OpenCV coordinates (centres at integers) only inside :func:`_remap`.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+_REMAP_COLS = 4096  # cv2.remap wants maps well below SHRT_MAX columns
+
+
+def _remap(image: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Bilinear samples (N, 3) float32 of image at OpenCV coordinates (pixel centres at integers)."""
+    n = len(x)
+    rows = -(-n // _REMAP_COLS)
+    mx = np.zeros(rows * _REMAP_COLS, dtype=np.float32)
+    my = np.zeros(rows * _REMAP_COLS, dtype=np.float32)
+    mx[:n], my[:n] = x, y
+    out = cv2.remap(image, mx.reshape(rows, _REMAP_COLS), my.reshape(rows, _REMAP_COLS),
+                    interpolation=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    return out.reshape(-1, image.shape[2])[:n].astype(np.float32)
+
+
+def build_pyramid(image: np.ndarray, min_side: int = 8) -> list[np.ndarray]:
+    """Gaussian pyramid, level 0 the photo; level L has pixel centres at (u - 0.5) / 2^L (OpenCV coords)."""
+    levels = [image]
+    while min(levels[-1].shape[:2]) >= 2 * min_side:
+        levels.append(cv2.pyrDown(levels[-1]))
+    return levels
+
+
+def sample_trilinear(pyramid: list[np.ndarray], uv: np.ndarray, footprint: np.ndarray) -> np.ndarray:
+    """Sample (N, 3) colours at COLMAP pixel coordinates uv (N, 2), footprint (N,) in photo pixels.
+
+    The level is log2(footprint): a texel covering 4 photo pixels across reads level 2, where
+    each pixel already averages about 4x4 photo pixels. Levels are blended linearly.
+    """
+    level = np.clip(np.log2(np.maximum(footprint, 1e-6)), 0.0, len(pyramid) - 1.0)
+    lo = np.floor(level).astype(np.int64)
+    frac = (level - lo).astype(np.float32)
+    out = np.zeros((len(uv), pyramid[0].shape[2]), dtype=np.float32)
+    for L in np.unique(lo).tolist():
+        sel = np.flatnonzero(lo == L)
+        x0 = (uv[sel, 0] - 0.5) / 2.0 ** L
+        y0 = (uv[sel, 1] - 0.5) / 2.0 ** L
+        c0 = _remap(pyramid[L], x0, y0)
+        if L + 1 < len(pyramid):
+            c1 = _remap(pyramid[L + 1], (uv[sel, 0] - 0.5) / 2.0 ** (L + 1), (uv[sel, 1] - 0.5) / 2.0 ** (L + 1))
+            w = frac[sel, None]
+            out[sel] = c0 * (1 - w) + c1 * w
+        else:
+            out[sel] = c0
+    return out
+
+
+def barycentric(p: np.ndarray, tri: np.ndarray) -> np.ndarray:
+    """(N, 3) barycentric coordinates of points p (N, 2) in triangles tri (N, 3, 2), clipped to >= 0."""
+    e1, e2 = tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
+    d = p - tri[:, 0]
+    det = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
+    det = np.where(np.abs(det) > 1e-12, det, 1e-12)
+    l1 = (d[:, 0] * e2[:, 1] - d[:, 1] * e2[:, 0]) / det
+    l2 = (e1[:, 0] * d[:, 1] - e1[:, 1] * d[:, 0]) / det
+    lam = np.clip(np.stack([1 - l1 - l2, l1, l2], axis=1), 0.0, None)
+    return lam / np.maximum(lam.sum(axis=1, keepdims=True), 1e-12)
