@@ -142,3 +142,6 @@ class TextureOptions(_Options):
     depth_tolerance: PositiveFloat = Field(
         0.01, description="a point is hidden when something is nearer than (1 - this) x its depth")
     strict: bool = Field(False, description="fail on a missing or unreadable photo instead of skipping it")
+    threads: Union[PositiveInt, None] = Field(
+        None, description="worker threads for the stages that work per photo or per page; None: all "
+                          "cores. The output is the same, byte for byte, for every value")
