@@ -31,6 +31,7 @@ from .render import (
 from .scenes import (
     SyntheticScene,
     benchmark_scene,
+    relief_scene,
     building_scene,
     curved_scene,
     demo_scene,
@@ -42,7 +43,7 @@ from .workspace import undistort_photo, write_colmap_workspace, write_scene_mesh
 
 __all__ = [
     "DEFAULT_BACKGROUND", "FaceFrames", "FacadeTexture", "MeshCaster", "Photometric", "RayHits",
-    "SolidTexture", "SyntheticScene", "TextureField", "bake_atlas", "benchmark_scene", "bilinear", "building_scene",
+    "SolidTexture", "SyntheticScene", "TextureField", "bake_atlas", "benchmark_scene", "relief_scene", "bilinear", "building_scene",
     "camera_rays", "cast_pixels", "curved_scene", "demo_scene", "look_at", "occlusion_scene",
     "pixel_samples", "psnr", "render_photo", "render_photos", "render_projective", "render_textured",
     "render_truth", "sharpness", "ssim", "undistort_photo", "write_colmap_workspace",

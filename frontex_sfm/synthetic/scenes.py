@@ -12,6 +12,8 @@ Builders:
   part of it hidden.
 * :func:`curved_scene` - a dense vase of revolution (~30 000 faces) with a solid texture.
 * :func:`benchmark_scene` - the same vase at ~1 000 000 faces, 30 cameras of 4000 x 3000.
+* :func:`relief_scene` - a sculpted relief wall (a dense height field, ~400 000 faces), shaped
+  like a dense-stereo mesh of a carved facade; cameras in front of it.
 * :func:`demo_scene` - the building at 1280 x 960 (10 photos), used by ``frontex demo``.
 """
 
@@ -398,6 +400,57 @@ def benchmark_scene(n_faces: int = 1_000_000, n_views: int = 30, width: int = 40
                          camera_model=camera_model)
     scene.name = "benchmark"
     return scene
+
+
+def _relief_height(x: np.ndarray, z: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """Relief depth (m, toward the viewer) of the wall at (x, z): rounded bosses, a carved
+    frieze of ridges and a fine ripple, 0 at the wall's border so it meets a flat frame."""
+    h = np.zeros_like(x)
+    for _ in range(14):
+        cx, cz = rng.uniform(0.6, 7.4), rng.uniform(0.6, 4.4)
+        r = rng.uniform(0.25, 0.8)
+        h += rng.uniform(0.06, 0.22) * np.exp(-((x - cx) ** 2 + (z - cz) ** 2) / (2 * r * r))
+    frieze = np.exp(-((z - 3.9) / 0.35) ** 2)
+    h += 0.05 * frieze * np.maximum(np.sin(2 * np.pi * x / 0.4), 0.0) ** 2
+    h += 0.008 * np.sin(2 * np.pi * x / 0.11) * np.sin(2 * np.pi * z / 0.13)
+    edge = np.minimum(np.minimum(x, 8.0 - x), np.minimum(z, 5.0 - z))
+    return h * np.clip(edge / 0.3, 0.0, 1.0)
+
+
+def relief_scene(seed: int = 0, n_faces: int = 400_000, n_views: int = 10, width: int = 1536,
+                 height: int = 1024, camera_model: str = "PINHOLE") -> SyntheticScene:
+    """A sculpted relief wall: 8 m wide, 5 m tall, in the plane y = 0 facing -y, carved up to
+    ~0.35 m toward the viewer; a regular height-field grid of ~``n_faces`` triangles (the kind of
+    mesh dense stereo gives of a carved facade). Solid true texture.
+
+    Cameras: ``n_views`` at 9.5-13 m in front of the wall, spread over +-35 degrees horizontally
+    and 1-6 m in height, aimed near the wall's centre; the wall fills most of each photo.
+    Face group 'wall' (all faces).
+    """
+    rng = np.random.default_rng(seed)
+    nx = max(2, int(round(np.sqrt(n_faces / 2 * 8.0 / 5.0))))
+    nz = max(2, int(round(n_faces / (2 * nx))))
+    x = np.linspace(0.0, 8.0, nx + 1)
+    z = np.linspace(0.0, 5.0, nz + 1)
+    X, Z = np.meshgrid(x, z)  # (nz + 1, nx + 1)
+    Y = -_relief_height(X, Z, rng)
+    vertices = np.stack([X, Y, Z], axis=-1).reshape(-1, 3)
+    i = np.arange(nz)[:, None]
+    j = np.arange(nx)[None, :]
+    v00 = i * (nx + 1) + j
+    v01, v10, v11 = v00 + 1, v00 + nx + 1, v00 + nx + 2
+    # Outward normal -y: seen from -y, +x is to the right and +z up, so (v00, v01, v11) is CCW.
+    faces = np.concatenate([np.stack([v00, v01, v11], -1).reshape(-1, 3),
+                            np.stack([v00, v11, v10], -1).reshape(-1, 3)]).astype(np.int64)
+    az = np.radians(np.linspace(-35.0, 35.0, n_views) + rng.uniform(-3.0, 3.0, n_views))
+    dist = rng.uniform(9.5, 13.0, n_views)
+    centres = np.column_stack([4.0 + dist * np.sin(az), -dist * np.cos(az),
+                               np.where(np.arange(n_views) % 2 == 0, 1.2, 4.5) + rng.uniform(-0.2, 0.8, n_views)])
+    targets = np.column_stack([4.0 + rng.uniform(-0.5, 0.5, n_views), np.zeros(n_views),
+                               2.5 + rng.uniform(-0.4, 0.4, n_views)])
+    views = _views_on_ring(centres, targets, camera_model, width, height, 1.15 * width, rng)
+    return SyntheticScene("relief", vertices, faces, SolidTexture(seed=seed, scale=0.4), views,
+                          {"wall": np.arange(len(faces), dtype=np.int64)})
 
 
 def demo_scene() -> SyntheticScene:
