@@ -12,8 +12,11 @@ import shutil
 import tempfile
 from pathlib import Path
 
+import numpy as np
+
 from .config.options import ExportOptions
 from .errors import FrontexError
+from .progress import StageTimer
 from .textured_mesh import TexturedMesh
 
 
@@ -37,7 +40,8 @@ def check_output_dir(output_dir: str | Path) -> Path:
 
 def write_outputs(mesh: TexturedMesh, output_dir: str | Path, export: ExportOptions | None = None,
                   basename: str = "model", timings: bool = False) -> list[Path]:
-    """Write the model in every requested format plus report.json into output_dir.
+    """Write the model in every requested format, report.html (unless ``export.report`` is
+    off), preview.png (with ``export.preview``) and report.json into output_dir.
 
     All files are first written into a temporary folder inside output_dir and moved into place
     only when every one of them is complete, so a failure leaves no partial model (files of an
@@ -56,13 +60,7 @@ def write_outputs(mesh: TexturedMesh, output_dir: str | Path, export: ExportOpti
                            "Choose another -o/--output.") from None
     done = False
     try:
-        listed: list[Path] = []
-        for fmt in export.formats:
-            listed += mesh.save(staging / f"{basename}.{fmt}", image_format=export.image_format,
-                                jpeg_quality=export.jpeg_quality, y_up=export.y_up, unlit=export.unlit)
-        report = mesh.report if timings else {k: v for k, v in mesh.report.items() if k != "seconds"}
-        write_json_atomic(staging / "report.json", report)
-        listed.append(staging / "report.json")
+        listed = _write_files(mesh, staging, export, basename, timings)
         # The temporary files are 0600 (mkstemp); give them what a plain new file would get.
         probe = staging / ".mode"
         probe.touch()
@@ -85,6 +83,67 @@ def write_outputs(mesh: TexturedMesh, output_dir: str | Path, export: ExportOpti
             except OSError:
                 pass
     return [output_dir / name for name in names]
+
+
+def _write_files(mesh: TexturedMesh, staging: Path, export: ExportOptions, basename: str,
+                 timings: bool) -> list[Path]:
+    """The model in every format, then report.html / preview.png, then report.json, into ``staging``.
+
+    The pages are encoded once and the same bytes go into every format. The up written (see
+    :mod:`frontex_sfm.cameras.up`) and the export options go into the report (and into
+    ``mesh.report``, for the summary), as do the seconds of the export and report stages.
+    """
+    from .export import resolve_up, save_textured_mesh
+    from .export.images import encode_page
+    from .report.provenance import with_export_options
+    from .report.write import write_report_files
+    from .texturing.parallel import thread_map
+
+    timer = StageTimer()
+    with timer.stage("export"):
+        threads = getattr(mesh.evidence, "threads", None)
+        encoded = list(thread_map(lambda page: encode_page(page, export.image_format, export.jpeg_quality),
+                                  mesh.pages, threads))
+        up = resolve_up(mesh, export.up)
+        glb_up = resolve_up(mesh, export.up, y_up=export.y_up)
+        listed: list[Path] = []
+        for fmt in export.formats:
+            listed += save_textured_mesh(mesh, staging / f"{basename}.{fmt}", image_format=export.image_format,
+                                         jpeg_quality=export.jpeg_quality, unlit=export.unlit,
+                                         up=glb_up if fmt == "glb" else up, encoded=encoded)
+    report = mesh.report
+    report["up"] = {**glb_up.as_dict(), "described": _up_summary(glb_up, up, export.formats)}
+    if "provenance" in report:
+        report["provenance"] = with_export_options(report["provenance"], export, timings)
+    seconds = report.setdefault("seconds", {})
+    earlier = seconds.pop("export", 0.0) + seconds.pop("report", 0.0)  # an earlier write_outputs of this mesh
+    texturing_total = seconds.pop("total", sum(seconds.values()) + earlier) - earlier
+    seconds["export"] = round(timer.seconds["export"], 3)
+    extra, report_seconds = write_report_files(mesh, staging, report=export.report, preview=export.preview,
+                                               up_choice=glb_up, files=[p.name for p in listed], report_data=report,
+                                               timings=timings, peak_bytes=timer.peak_bytes)
+    listed += extra
+    if extra:
+        seconds["report"] = round(report_seconds, 3)
+    seconds["total"] = round(texturing_total + seconds["export"] + seconds.get("report", 0.0), 3)
+    written = report if timings else {k: v for k, v in report.items() if k != "seconds"}
+    write_json_atomic(staging / "report.json", written)
+    listed.append(staging / "report.json")
+    return listed
+
+
+def _up_summary(glb_up, up, formats: list[str]) -> str:
+    """How the files hold the up direction, for the summary and report.html."""
+    text = glb_up.describe()
+    where = []
+    if "glb" in formats:
+        where.append("glTF: node rotation to +Y, vertices as in the scene" if glb_up.vector is not None
+                     and not np.array_equal(glb_up.rotation, np.eye(3)) else "glTF: scene frame")
+    other = [f.upper() for f in formats if f != "glb"]
+    if other:
+        where.append(f"{'/'.join(other)}: " + ("vertices rotated to +Y up" if up.rotates_vertices
+                                               else "scene frame (rotated only with an explicit --up axis)"))
+    return text + ("; " + "; ".join(where) if where else "")
 
 
 def write_json_atomic(path: Path, data) -> None:

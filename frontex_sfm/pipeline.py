@@ -12,11 +12,14 @@ from pathlib import Path
 
 import numpy as np
 
+from .cameras.up import estimate_up
 from .config.options import TextureOptions
 from .errors import FrontexError
 from .mesh.clean import check_mesh, face_areas_normals
 from .outputs import check_output_dir, write_json_atomic, write_outputs
 from .progress import StageTimer, log
+from .report.evidence import TexturingEvidence
+from .report.provenance import provenance
 from .scene import Scene, load_scene
 from .texturing.atlas import auto_texel_size, build_atlas
 from .texturing.baking import bake
@@ -108,6 +111,11 @@ def texture(scene: Scene, options: TextureOptions | None = None, **overrides) ->
             seams_report["seam_vertices_blended"] = blend.vertices_blended
             seams_report["seam_offset_mean"] = round(blend.mean_offset, 3)
     total = time.perf_counter() - start
+    names = [v.name for v in views]
+    left_out = dict(scene.notes.get("photos_skipped", {}))
+    if "check" in scene.notes:
+        left_out |= {name: "failed the control-point check" for name in scene.notes["check"].failed
+                     if name not in names}
     report = {
         "faces": int(len(scene.faces)),
         "faces_textured": int(len(faces)),
@@ -126,7 +134,10 @@ def texture(scene: Scene, options: TextureOptions | None = None, **overrides) ->
         "texels_per_photo": {v.name: int(n) for v, n in zip(views, baked.texels_per_view)},
         "seconds": {k: round(s, 3) for k, s in timer.seconds.items()} | {"total": round(total, 3)},
         "view_per_face": _view_per_face(len(scene.faces), kept, candidates.best),
+        "photo_per_face": _photo_per_face(len(scene.faces), kept, candidates.best, names),
+        "photos_left_out": left_out,
         "seams": seams_report,
+        "provenance": provenance(scene.mesh_path, views, options, scene.notes.get("inputs")),
     }
     if "check" in scene.notes:
         result = scene.notes["check"]
@@ -136,6 +147,9 @@ def texture(scene: Scene, options: TextureOptions | None = None, **overrides) ->
         log.warning("%d face(s) are seen by no photo; their texels are filled from their neighbours",
                     report["faces_unseen"])
     full_face_page = atlas.face_page
+    evidence = TexturingEvidence(views=list(views), depth_maps=depth_maps, candidates=candidates.view,
+                                 caster=caster, depth_tolerance=options.depth_tolerance, threads=options.threads,
+                                 peak_bytes=dict(timer.peak_bytes), photo_notes=left_out)
     return TexturedMesh(
         vertices=vertices[atlas.vertex_source],
         faces=atlas.atlas_faces,
@@ -144,6 +158,8 @@ def texture(scene: Scene, options: TextureOptions | None = None, **overrides) ->
         pages=baked.pages,
         source_vertex=atlas.vertex_source,
         report=report,
+        up_estimate=estimate_up(views),
+        evidence=evidence,
     )
 
 
@@ -175,21 +191,45 @@ def _view_per_face(n_faces: int, kept: np.ndarray, best: np.ndarray) -> list[int
     return out.tolist()
 
 
+def _photo_per_face(n_faces: int, kept: np.ndarray, best: np.ndarray, names: list[str]) -> list[str | None]:
+    """Chosen photo name per input face, None (JSON null) for faces no photo sees or not textured."""
+    lookup = np.array(names + [None], dtype=object)
+    index = np.full(n_faces, -1, dtype=np.int64)
+    index[kept] = best
+    return lookup[index].tolist()  # -1 picks the trailing None
+
+
+def _names(names: list[str], most: int = 5) -> str:
+    return ", ".join(names[:most]) + (" ..." if len(names) > most else "")
+
+
 def summary_lines(report: dict) -> list[str]:
     """The end-of-run summary as lines of text."""
     s = report["seconds"]
     stages = ", ".join(f"{k} {v:.2f} s" for k, v in s.items() if k != "total")
     skipped = report.get("photos_skipped") or []
-    photos = []
-    if skipped:  # skipped before the run (not in report["photos"]) or while baking (in it)
-        used = len(report["photos"]) - len(set(skipped) & set(report["photos"]))
-        names = ", ".join(skipped[:5]) + (" ..." if len(skipped) > 5 else "")
-        photos = [f"photos: {used} used, {len(skipped)} skipped ({names})"]
-    return photos + [
-        f"faces: {report['faces']} ({report['faces_textured']} textured, {report['faces_unseen']} seen by no photo)",
-        f"atlas: {report['charts']} charts ({report['chart_strategy']}), {report['pages']} page(s) of "
-        f"{report['page_size'][0]}x{report['page_size'][1]}, texel size {report['texel_size']:.4g} units",
-        f"texels: {report['texels_painted']} painted, {report['texels_unseen']} seen by no photo (filled), "
-        f"{report['texels_fallback']} from a second-best photo where the best was hidden",
-        f"time: {s['total']:.2f} s ({stages})",
-    ]
+    # skipped before the run (not in report["photos"]) or while baking (in it)
+    used = len(report["photos"]) - len(set(skipped) & set(report["photos"]))
+    photos = f"photos: {used} used"
+    if skipped:
+        photos += f", {len(skipped)} skipped ({_names(skipped)})"
+    texels = report.get("texels_per_photo", {})
+    idle = [n for n in report["photos"] if not texels.get(n) and n not in skipped]
+    if idle:
+        photos += (f"; {used - len(idle)} painted texels, {len(idle)} painted nothing ({_names(idle)}: "
+                   "other photos see their faces better)")
+    painted = report["faces_textured"] - report["faces_unseen"]
+    faces = (f"faces: {report['faces']:,} in the mesh: {painted:,} painted from photos, "
+             f"{report['faces_unseen']:,} seen by no photo (one flat colour each)")
+    if report["faces"] != report["faces_textured"]:
+        faces += f", {report['faces'] - report['faces_textured']:,} not textured (NaN, zero area or duplicate)"
+    lines = [photos, faces,
+             f"atlas: {report['charts']} charts ({report['chart_strategy']}), {report['pages']} page(s) of "
+             f"{report['page_size'][0]}x{report['page_size'][1]}, texel size {report['texel_size']:.4g} units",
+             f"texels: {report['texels_painted']} painted from photos, {report['texels_unseen']} seen by no photo "
+             f"(filled from neighbours); {report['texels_fallback']} of the painted ones from a second-best photo "
+             "where the best was hidden"]
+    if report.get("up"):
+        lines.append(f"up: {report['up']['described']}")
+    lines.append(f"time: {s['total']:.2f} s ({stages})")
+    return lines

@@ -142,6 +142,7 @@ def load_scene(*, mesh: str | Path, colmap: str | Path | None = None, images: st
         model_dir = colmap if colmap is not None else cameras
         views, notes["check"] = _check_against_control(views, model_dir, control, check_options or CheckOptions())
     vertices, faces = load_mesh(mesh)
+    notes["inputs"] = {"colmap": colmap, "cameras": cameras, "images": images, "control": control}  # provenance
     return Scene(views=list(views), vertices=vertices, faces=faces, mesh_path=Path(mesh), notes=notes)
 
 

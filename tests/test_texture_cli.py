@@ -24,7 +24,7 @@ from frontex_sfm.cameras.view import make_view, project_points
 from frontex_sfm.synthetic import camera_rays, cast_pixels, look_at, psnr, render_textured, render_truth
 
 FRONTEX = Path(sys.executable).parent / "frontex"
-MODEL_FILES = {"model.glb", "model.wrl", "model.obj", "model.mtl", "model_page0.png", "report.json"}
+MODEL_FILES = {"model.glb", "model.wrl", "model.obj", "model.mtl", "model_page0.png", "report.json", "report.html"}
 MIN_PSNR = 17.0  # dB; correct 18.8-20.8, flipped v 12.5-13.5, flat grey 13.4-13.7
 # New viewpoints (not among the photos): the south facade head-on, and the south-west corner.
 EVAL_CAMERAS = [([0.0, -20.0, 4.0], [0.0, -4.0, 4.0]), ([-20.0, -14.0, 3.0], [0.0, -2.0, 4.0])]
@@ -128,7 +128,9 @@ def test_texture_command_writes_a_correct_model_and_reports_it(pinhole_ws, tmp_p
     report = json.loads((out / "report.json").read_text())
     n_faces = len(scene.faces)
     summary = r.stderr[r.stderr.index("faces: "):]
-    assert f"faces: {n_faces} ({n_faces} textured, {report['faces_unseen']} seen by no photo)" in summary
+    painted = n_faces - report["faces_unseen"]
+    assert (f"faces: {n_faces} in the mesh: {painted} painted from photos, {report['faces_unseen']} seen by no photo"
+            in summary)
     assert f"atlas: {report['charts']} charts" in summary and f"{report['pages']} page(s)" in summary
     assert f"texel size {report['texel_size']:.4g} units" in summary
     assert f"{report['texels_unseen']} seen by no photo" in summary and "time: " in summary
@@ -165,7 +167,8 @@ def test_timings_flag_adds_seconds_per_stage(pinhole_ws, tmp_path, cli):
                     ws / "meshed-poisson.ply", "-o", tmp_path, "-q", "--formats", "glb", "--timings")
     assert code == 0, err
     seconds = json.loads((tmp_path / "report.json").read_text())["seconds"]
-    assert set(seconds) == {"mesh check", "visibility", "view selection", "seams", "atlas", "baking", "total"}
+    assert set(seconds) == {"mesh check", "visibility", "view selection", "seams", "atlas", "baking", "export",
+                            "report", "total"}
     assert seconds["total"] >= sum(v for k, v in seconds.items() if k != "total") - 0.01
 
 
@@ -176,7 +179,8 @@ def test_same_input_gives_the_same_bytes(opencv_ws, tmp_path, cli):
         out = tmp_path / name
         code, err = cli("colmap", ws, "--layout", "distorted", "-o", out, "-q")
         assert code == 0, err
-        runs.append({p.name: p.read_bytes() for p in out.iterdir()})
+        # the command lines in report.json / report.html differ by their -o folder alone
+        runs.append({p.name: p.read_bytes().replace(str(out).encode(), b"OUT") for p in out.iterdir()})
     assert set(runs[0]) == MODEL_FILES
     assert set(runs[0]) == set(runs[1])
     for name in runs[0]:
@@ -209,7 +213,7 @@ def test_flags_reach_the_run(pinhole_ws, tmp_path, cli):
     report = json.loads((out / "report.json").read_text())
     assert report["texel_size"] == 0.125
     assert {p.name for p in out.iterdir()} == {"house.glb", "house.obj", "house.mtl", "house_page0.jpg",
-                                              "report.json"}
+                                              "report.json", "report.html"}
     page = cv2.imread(str(out / "house_page0.jpg"))
     # the atlas area at 0.125 units per texel: the painted faces' area over 0.125^2, plus gutters
     assert page.shape[0] * page.shape[1] < 4 * report["texels_painted"] + 4 * report["texels_unseen"]

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from typing import Literal, Union
 
-from pydantic import BaseModel, ConfigDict, Field, PositiveFloat, PositiveInt
+from pydantic import BaseModel, ConfigDict, Field, PositiveFloat, PositiveInt, model_validator
 
 
 class _Options(BaseModel):
@@ -92,9 +92,23 @@ class ExportOptions(_Options):
     formats: list[Literal["glb", "wrl", "obj"]] = Field(default_factory=lambda: ["glb", "wrl", "obj"])
     image_format: Literal["png", "jpeg"] = "png"
     jpeg_quality: int = Field(90, ge=1, le=100)
-    y_up: bool = Field(False, description="rotate the model so +Y is up in the glTF file "
+    y_up: bool = Field(False, description="older spelling of up z for the glTF file only "
                                           "(the scene's +Z becomes glTF +Y)")
     unlit: bool = Field(True, description="glTF material KHR_materials_unlit (photo textures)")
+    up: Literal["auto", "x", "y", "z", "-x", "-y", "-z", "none"] = Field(
+        "auto", description="the scene's up: auto (from the cameras' image-up vectors; +Z when they "
+                            "agree with it), an axis (write --up=-y for a negative one) or none. glTF: "
+                            "a node rotation making it +Y, vertices untouched; OBJ and WRL: vertices "
+                            "rotated to +Y up for an explicit axis only")
+    report: bool = Field(True, description="write report.html: renders of the textured model beside "
+                                           "the photos, unseen areas, atlas, per-photo figures")
+    preview: bool = Field(False, description="write preview.png, the textured model from an overall viewpoint")
+
+    @model_validator(mode="after")
+    def _y_up_is_up_z(self):
+        if self.y_up and self.up not in ("auto", "z"):
+            raise ValueError(f"y_up (+Z up) contradicts up {self.up!r}: give only up")
+        return self
 
 
 class TextureOptions(_Options):

@@ -66,6 +66,18 @@ def check_mesh(mesh: TexturedMesh) -> CheckedMesh:
     return CheckedMesh(v, f, uv, fp, pages)
 
 
+def written_vertices(vertices: np.ndarray, up) -> np.ndarray:
+    """The (V, 3) vertices as OBJ and VRML97 store them: rotated so ``up`` is +Y when ``up`` (an
+    :class:`~frontex_sfm.cameras.up.UpChoice`) is an explicit axis, else the scene's as they are.
+
+    Those formats have no node transform, so a rotation must change the coordinates; for an axis
+    it is a signed permutation, exact in floating point.
+    """
+    if up is None or not up.rotates_vertices:
+        return vertices
+    return vertices @ np.asarray(up.rotation, dtype=np.float64).T + 0.0  # + 0.0: no -0.0 in the file
+
+
 def format_rows(row_format: str, values: np.ndarray) -> str:
     """``row_format % row`` for every row of the 2-D ``values``, concatenated.
 

@@ -11,9 +11,12 @@ accessor stores float32 offsets from it, so the error is about 6e-8 x the model'
 of 6e-8 x its distance from the origin. Readers that apply node transforms (all viewers, trimesh)
 get the input coordinates back.
 
-Frames: by default vertices are written in the scene's frame and units. With ``y_up`` the scene's
-+Z becomes glTF's +Y by a -90 degree rotation about X, (x, y, z) -> (x, z, -y), baked into the
-positions (exact in floating point: a permutation and a sign).
+Frames: the POSITION data are always the scene's vertices (offsets from their bounding-box
+centre, in the scene frame and units), whatever the up direction. glTF is +Y up; the up of an
+:class:`~frontex_sfm.cameras.up.UpChoice` goes into the node as a ``rotation`` (quaternion
+taking the scene's up to +Y), with ``translation`` = rotation x centre, so viewers show the
+model upright while the stored coordinates keep their precision (world = rotation x vertex).
+``y_up`` is the older spelling of an up of +Z: (x, y, z) -> (x, z, -y).
 """
 
 from __future__ import annotations
@@ -25,11 +28,12 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import FrontexError
+from ..cameras.up import UpChoice, choose_up, rotation_quaternion
 from ..progress import log
 from ..textured_mesh import TexturedMesh
 from ._common import check_mesh
 from ._files import write_atomic
-from .images import encode_page
+from .images import EncodedImage, encode_page
 
 _ARRAY_BUFFER = 34962
 _ELEMENT_ARRAY_BUFFER = 34963
@@ -74,7 +78,8 @@ class _Buffer:
 
 
 def write_glb(mesh: TexturedMesh, path: Path, *, image_format: str = "png", jpeg_quality: int = 90,
-              y_up: bool = False, unlit: bool = True) -> list[Path]:
+              y_up: bool = False, unlit: bool = True, up: UpChoice | None = None,
+              encoded: list[EncodedImage] | None = None) -> list[Path]:
     """Write ``mesh`` as a .glb at ``path`` (textures embedded); returns ``[path]``.
 
     Args:
@@ -82,14 +87,18 @@ def write_glb(mesh: TexturedMesh, path: Path, *, image_format: str = "png", jpeg
         path: output file, conventionally ``*.glb``.
         image_format: "png" (lossless) or "jpeg" for the embedded page images.
         jpeg_quality: 1-100, with JPEG.
-        y_up: rotate so the scene's +Z is glTF +Y (see module docstring); otherwise as is.
+        y_up: the older spelling of ``up=choose_up("z", None)`` (used when ``up`` is None).
         unlit: material KHR_materials_unlit (photo textures already contain the lighting).
+        up: the up direction, written as the node's rotation (see module docstring); None and
+            no ``y_up``: no rotation.
+        encoded: the pages already encoded in ``image_format`` (one per page), to reuse.
     """
     path = Path(path)
     m = check_mesh(mesh)
-    vertices = z_up_to_y_up(m.vertices) if y_up else m.vertices
-    centre = 0.5 * (vertices.min(axis=0) + vertices.max(axis=0))  # float64
-    offsets = (vertices - centre).astype(np.float32)
+    if up is None and y_up:
+        up = choose_up("z", None)
+    centre = 0.5 * (m.vertices.min(axis=0) + m.vertices.max(axis=0))  # float64
+    offsets = (m.vertices - centre).astype(np.float32)
     uvs = m.uvs.astype(np.float32)
 
     buf = _Buffer()
@@ -115,9 +124,9 @@ def write_glb(mesh: TexturedMesh, path: Path, *, image_format: str = "png", jpeg
         idx_view = buf.add_view(local.astype(index_dtype).tobytes(), _ELEMENT_ARRAY_BUFFER)
         accessors.append({"bufferView": idx_view, "componentType": index_type,
                           "count": int(local.size), "type": "SCALAR"})
-        encoded = encode_page(m.pages[page], image_format, jpeg_quality)
-        img_view = buf.add_view(encoded.data)
-        images.append({"name": f"page{page}", "bufferView": img_view, "mimeType": encoded.mime_type})
+        image = encoded[page] if encoded is not None else encode_page(m.pages[page], image_format, jpeg_quality)
+        img_view = buf.add_view(image.data)
+        images.append({"name": f"page{page}", "bufferView": img_view, "mimeType": image.mime_type})
         textures.append({"sampler": 0, "source": len(images) - 1})
         material = {"name": f"page{page}",
                     "pbrMetallicRoughness": {"baseColorTexture": {"index": len(textures) - 1},
@@ -131,9 +140,13 @@ def write_glb(mesh: TexturedMesh, path: Path, *, image_format: str = "png", jpeg
                            "indices": len(accessors) - 1, "material": len(materials) - 1,
                            "mode": _TRIANGLES})
 
-    node = {"name": path.stem, "mesh": 0}
-    if np.any(centre != 0.0):
-        node["translation"] = [float(x) for x in centre]
+    node: dict = {"name": path.stem, "mesh": 0}
+    rotation = np.eye(3) if up is None else up.rotation
+    if not np.array_equal(rotation, np.eye(3)):
+        node["rotation"] = [float(x) for x in rotation_quaternion(rotation)]
+    translation = rotation @ centre
+    if np.any(translation != 0.0):
+        node["translation"] = [float(x) for x in translation]
     gltf: dict = {"asset": {"version": "2.0", "generator": "frontex_sfm"}}
     if unlit:
         gltf["extensionsUsed"] = [UNLIT]

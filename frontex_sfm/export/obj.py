@@ -2,8 +2,9 @@
 
 Files: ``<stem>.obj``, ``<stem>.mtl`` and ``<stem>_page<k>.<png|jpg>`` side by side, named by relative
 path. Vertices are written with Python's shortest round-trip repr, so reading them back gives
-the input float64 values bit for bit, in the input order and frame (no y-up option: OBJ has no
-convention). Texture coordinates follow OBJ's lower-left origin: ``vt u (1 - v)``. There is one
+the input float64 values bit for bit, in the input order and frame; only an explicit up axis
+(``up`` an axis, e.g. ``--up z``) rotates them so that axis is +Y, the up most OBJ readers
+assume (a signed permutation, still exact). Texture coordinates follow OBJ's lower-left origin: ``vt u (1 - v)``. There is one
 ``vt`` per vertex (vertices are already split at seams), so every corner is ``i/i``. Faces are
 grouped by page, one ``usemtl page<k>`` each; within a page they keep their input order.
 """
@@ -16,18 +17,22 @@ import numpy as np
 
 from ..progress import log
 from ..textured_mesh import TexturedMesh
-from ._common import check_mesh, format_rows
+from ._common import check_mesh, format_rows, written_vertices
 from ._files import page_image_path, write_atomic
-from .images import encode_page, image_extension
+from .images import EncodedImage, encode_page, image_extension
 
 
-def write_obj(mesh: TexturedMesh, path: Path, *, image_format: str = "png", jpeg_quality: int = 90) -> list[Path]:
+def write_obj(mesh: TexturedMesh, path: Path, *, image_format: str = "png", jpeg_quality: int = 90,
+              up=None, encoded: list[EncodedImage] | None = None) -> list[Path]:
     """Write ``mesh`` as OBJ + MTL + page images; returns the files written (model first).
 
     Args:
         mesh: the textured model; vertices in the scene frame and units.
         path: the .obj file; the .mtl and the page images go beside it.
         image_format: "png" or "jpeg" for the page images; jpeg_quality 1-100.
+        up: optional :class:`~frontex_sfm.cameras.up.UpChoice`; an explicit axis rotates the
+            vertices so it is +Y (see :func:`~frontex_sfm.export._common.written_vertices`).
+        encoded: the pages already encoded in ``image_format`` (one per page), to reuse.
     """
     path = Path(path)
     m = check_mesh(mesh)
@@ -47,14 +52,15 @@ def write_obj(mesh: TexturedMesh, path: Path, *, image_format: str = "png", jpeg
 
     # images first: the model never names a file that is not there yet
     for page, img_path in image_paths:
-        write_atomic(img_path, encode_page(m.pages[page], image_format, jpeg_quality).data)
+        image = encoded[page] if encoded is not None else encode_page(m.pages[page], image_format, jpeg_quality)
+        write_atomic(img_path, image.data)
         written.append(img_path)
     write_atomic(mtl_path, "".join(mtl_lines).encode("utf-8"))
     written.append(mtl_path)
 
     tex = np.column_stack([m.uvs[:, 0], 1.0 - m.uvs[:, 1]])  # OBJ: origin at the lower left
     chunks = [f"# frontex_sfm\nmtllib {mtl_path.name}\no {path.stem}\n".encode("utf-8"),
-              format_rows("v %r %r %r\n", m.vertices).encode("ascii"),
+              format_rows("v %r %r %r\n", written_vertices(m.vertices, up)).encode("ascii"),
               format_rows("vt %.9g %.9g\n", tex).encode("ascii")]
     for page, face_ids in enumerate(page_faces):
         if len(face_ids) == 0:

@@ -3,7 +3,8 @@
 Files: ``<stem>.wrl`` and ``<stem>_page<k>.<png|jpg>`` beside it, named by relative URL in each
 Shape's ``ImageTexture``. The vertex list is written once (``DEF frontex_coords Coordinate``) and
 shared by the Shapes with ``USE``, so the file holds exactly the input vertices, in order, at
-Python's shortest round-trip repr (bit-exact read-back). Likewise one ``TextureCoordinate`` per
+Python's shortest round-trip repr (bit-exact read-back); only an explicit up axis (``--up z``)
+rotates them so that axis is VRML's +Y (a signed permutation, still exact). Likewise one ``TextureCoordinate`` per
 vertex is shared; ``texCoordIndex`` repeats ``coordIndex`` (written out, since some readers ignore
 the rule that an empty texCoordIndex means "use coordIndex").
 
@@ -22,9 +23,9 @@ import numpy as np
 
 from ..progress import log
 from ..textured_mesh import TexturedMesh
-from ._common import check_mesh, format_rows
+from ._common import check_mesh, format_rows, written_vertices
 from ._files import page_image_path, write_atomic
-from .images import encode_page, image_extension
+from .images import EncodedImage, encode_page, image_extension
 
 COORD_DEF = "frontex_coords"
 TEXCOORD_DEF = "frontex_uvs"
@@ -34,13 +35,18 @@ def _vrml_string(text: str) -> str:
     return '"' + text.replace("\\", "\\\\").replace('"', '\\"') + '"'
 
 
-def write_wrl(mesh: TexturedMesh, path: Path, *, image_format: str = "png", jpeg_quality: int = 90) -> list[Path]:
+def write_wrl(mesh: TexturedMesh, path: Path, *, image_format: str = "png", jpeg_quality: int = 90,
+              up=None, encoded: list[EncodedImage] | None = None) -> list[Path]:
     """Write ``mesh`` as VRML97 + page images; returns the files written (model first).
 
     Args:
-        mesh: the textured model; vertices in the scene frame and units (kept as they are).
+        mesh: the textured model; vertices in the scene frame and units (kept as they are
+            unless ``up`` is an explicit axis).
         path: the .wrl file; the page images go beside it.
         image_format: "png" or "jpeg"; jpeg_quality 1-100.
+        up: optional :class:`~frontex_sfm.cameras.up.UpChoice`; an explicit axis rotates the
+            vertices so it is +Y (see :func:`~frontex_sfm.export._common.written_vertices`).
+        encoded: the pages already encoded in ``image_format`` (one per page), to reuse.
     """
     path = Path(path)
     m = check_mesh(mesh)
@@ -52,7 +58,8 @@ def write_wrl(mesh: TexturedMesh, path: Path, *, image_format: str = "png", jpeg
         if len(face_ids) == 0:
             continue
         img_path = page_image_path(path, page, ext)
-        write_atomic(img_path, encode_page(m.pages[page], image_format, jpeg_quality).data)
+        image = encoded[page] if encoded is not None else encode_page(m.pages[page], image_format, jpeg_quality)
+        write_atomic(img_path, image.data)
         written.append(img_path)
         index_text = format_rows("%d, %d, %d, -1,\n", m.faces[face_ids]).encode("ascii")
         pieces.append(
@@ -65,7 +72,7 @@ def write_wrl(mesh: TexturedMesh, path: Path, *, image_format: str = "png", jpeg
         if first:
             tex = np.column_stack([m.uvs[:, 0], 1.0 - m.uvs[:, 1]])  # VRML: origin at the lower left
             pieces += [f"    coord DEF {COORD_DEF} Coordinate {{ point [\n".encode("ascii"),
-                       format_rows("%r %r %r,\n", m.vertices).encode("ascii"),
+                       format_rows("%r %r %r,\n", written_vertices(m.vertices, up)).encode("ascii"),
                        b"    ] }\n",
                        f"    texCoord DEF {TEXCOORD_DEF} TextureCoordinate {{ point [\n".encode("ascii"),
                        format_rows("%.9g %.9g,\n", tex).encode("ascii"),

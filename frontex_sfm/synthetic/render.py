@@ -32,6 +32,7 @@ import numpy as np
 import pycolmap
 
 from ..cameras.view import View, project_points
+from ..progress import progress
 from ..texturing.visibility import RayCaster
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -77,14 +78,18 @@ class MeshCaster:
     Args:
         vertices: (V, 3) float world coordinates.
         faces: (F, 3) int vertex indices.
+        rays: optional RayCaster already built on the same triangles, face for face (the
+            texturing run's, reused by its report instead of building a second BVH).
     """
 
-    def __init__(self, vertices: np.ndarray, faces: np.ndarray):
+    def __init__(self, vertices: np.ndarray, faces: np.ndarray, rays: RayCaster | None = None):
         self.vertices = np.ascontiguousarray(vertices, dtype=np.float64).reshape(-1, 3)
         self.faces = np.ascontiguousarray(faces, dtype=np.int64).reshape(-1, 3)
         # First hits by the product's own Embree caster (shifted to the centroid for float32);
         # hits are refined here in float64 (points and barycentrics).
-        self._rays = RayCaster(self.vertices, self.faces) if len(self.faces) else None
+        if rays is None and len(self.faces):
+            rays = RayCaster(self.vertices, self.faces)
+        self._rays = rays
         tri = self.vertices[self.faces]
         self._v0 = tri[:, 0]
         self._e1 = tri[:, 1] - tri[:, 0]
@@ -249,8 +254,13 @@ Shader = Callable[[RayHits], tuple[np.ndarray, np.ndarray]]
 
 def _render(caster: MeshCaster, view: View, supersample: int, shader: Shader,
             background: Sequence[float], threads: int | None,
-            extra: tuple[MeshCaster, np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """Shared render loop; returns the box-filtered float image (H, W, 3) in [0, 1] and the mask."""
+            extra: tuple[MeshCaster, np.ndarray] | None = None,
+            hits_out: RayHits | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Shared render loop; returns the box-filtered float image (H, W, 3) in [0, 1] and the mask.
+
+    With ``hits_out`` (arrays (H, W) face and (H, W, 3) points, preset to misses) the first
+    sub-sample's hit of every pixel is stored there too.
+    """
     h, w, s = view.height, view.width, int(supersample)
     if s < 1:
         raise ValueError("supersample must be >= 1")
@@ -261,6 +271,11 @@ def _render(caster: MeshCaster, view: View, supersample: int, shader: Shader,
     def work(r0: int, r1: int) -> None:
         o, d = camera_rays(view, pixel_samples(w, r0, r1, s))
         ray, hits = caster.cast_compact(o, d)
+        if hits_out is not None:
+            first = ray % (s * s) == 0
+            pix = ray[first] // (s * s)
+            hits_out.face.reshape(-1)[r0 * w + pix] = hits.face[first]
+            hits_out.points.reshape(-1, 3)[r0 * w + pix] = hits.points[first]
         col = np.empty((len(d), 3))
         col[:] = bg
         valid = np.zeros(len(d), dtype=bool)
@@ -386,12 +401,12 @@ def render_photos(scene: "SyntheticScene", views: Sequence[View] | None = None, 
     """
     views = list(scene.views if views is None else views)
     out = []
-    for k, view in enumerate(views):
+    for k, view in enumerate(progress(views, what="photos rendered", describe=lambda v: v.name)):
         pm = photometric[k] if photometric is not None else None
         if scale == 1.0:
             out.append(render_photo(scene, view, supersample, photometric=pm, threads=threads))
             continue
-        small = _rescaled_view(view, scale)
+        small = rescaled_view(view, scale)
         img, mask = render_photo(scene, small, supersample, photometric=pm, threads=threads)
         size = (view.width, view.height)
         img = cv2.resize(img, size, interpolation=cv2.INTER_LINEAR)
@@ -400,7 +415,9 @@ def render_photos(scene: "SyntheticScene", views: Sequence[View] | None = None, 
     return out
 
 
-def _rescaled_view(view: View, scale: float) -> View:
+def rescaled_view(view: View, scale: float) -> View:
+    """The view with its camera rescaled by ``scale`` (focal length, principal point and size;
+    distortion coefficients unchanged), same pose: a photo of ``scale`` times the size."""
     cam = pycolmap.Camera(model=view.camera.model.name, width=view.width, height=view.height,
                           params=np.asarray(view.camera.params), camera_id=view.camera.camera_id)
     cam.rescale(max(1, round(view.width * scale)), max(1, round(view.height * scale)))
@@ -425,7 +442,7 @@ def bilinear(image: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
     y1 = np.minimum(y0 + 1, h - 1)
     fx = (x - x0)[:, None]
     fy = (y - y0)[:, None]
-    flat = img.reshape(h * w, -1).astype(np.float64)
+    flat = img.reshape(h * w, -1)  # gathered in its own dtype: no float copy of the whole image
     top = flat[y0 * w + x0] * (1 - fx) + flat[y0 * w + x1] * fx
     bot = flat[y1 * w + x0] * (1 - fx) + flat[y1 * w + x1] * fx
     return top * (1 - fy) + bot * fy
@@ -435,7 +452,7 @@ def render_textured(vertices: np.ndarray, faces: np.ndarray, corner_uvs: np.ndar
                     face_page: np.ndarray, pages: Sequence[np.ndarray], view: View,
                     supersample: int = 1, *, background: Sequence[float] = DEFAULT_BACKGROUND,
                     caster: MeshCaster | None = None,
-                    threads: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+                    threads: int | None = None, hits: RayHits | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Render a textured mesh from ``view``: barycentric UVs, bilinear page sampling.
 
     Args:
@@ -448,6 +465,8 @@ def render_textured(vertices: np.ndarray, faces: np.ndarray, corner_uvs: np.ndar
         face_page: (F,) int page of each face; pages: list of (H, W, 3) uint8 RGB.
         view: evaluation camera; supersample: s x s box-filtered sub-samples per pixel.
         caster: optional prebuilt MeshCaster of (vertices, faces), to reuse across renders.
+        hits: optional RayHits from :func:`empty_pixel_hits` (view's size): filled with the face
+            and world point of every pixel's first sub-sample (face -1, NaN where none).
 
     Returns:
         image (H, W, 3) uint8, mask (H, W) bool (all sub-samples hit the mesh).
@@ -467,8 +486,16 @@ def render_textured(vertices: np.ndarray, faces: np.ndarray, corner_uvs: np.ndar
             col[sel] = bilinear(pages[p], uv[sel, 0] * pw - 0.5, uv[sel, 1] * ph - 0.5)[:, :3] / 255.0
         return col, np.isfinite(uv).all(axis=1)
 
-    img, mask = _render(caster, view, supersample, shader, background, threads)
+    img, mask = _render(caster, view, supersample, shader, background, threads, hits_out=hits)
     return _to_uint8(img), mask
+
+
+def empty_pixel_hits(view: View) -> RayHits:
+    """A RayHits of the view's pixels, all misses ((H, W) face -1, (H, W) distance inf,
+    (H, W, 3) points and bary NaN), to pass as ``hits=`` to :func:`render_textured`."""
+    h, w = view.height, view.width
+    return RayHits(np.full((h, w), -1, dtype=np.int64), np.full((h, w), np.inf),
+                   np.full((h, w, 3), np.nan), np.full((h, w, 3), np.nan))
 
 
 def render_projective(scene_vertices: np.ndarray, faces: np.ndarray, view: View,
