@@ -15,4 +15,4 @@ texture:
 export:
   formats: [glb, wrl, obj]   # any of glb, wrl, obj
   image_format: png          # png | jpeg (atlas pages)
-  y_up: false                # true: +Z of the scene becomes glTF +Y
+  up: auto                   # auto (from the cameras) | x | y | z | -x | -y | -z | none

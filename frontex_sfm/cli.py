@@ -65,11 +65,11 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help()
         return 1
     setup_logging(quiet=args.quiet, verbose=args.verbose)
-    from .report.provenance import set_command_line
+    from .report.provenance import command_line
 
-    set_command_line(sys.argv[1:] if argv is None else argv)  # for report.json's provenance
     try:
-        return int(args._module.main(args) or 0)
+        with command_line(sys.argv[1:] if argv is None else argv):  # for report.json's provenance
+            return int(args._module.main(args) or 0)
     except FrontexError as exc:
         print(f"frontex {args.command}: error: {exc}", file=sys.stderr)
         return 2

@@ -395,8 +395,11 @@ def test_demo_textures_its_sample_and_says_where_to_look(tmp_path, monkeypatch, 
     code, err = cli("demo", "-o", tmp_path / "tmp")
     assert code == 0, err
     textured = tmp_path / "tmp" / "textured"
-    assert MODEL_FILES <= {p.name for p in textured.iterdir()}
-    assert f"Look at {textured}/model.glb" in err and "report.json" in err
+    assert MODEL_FILES | {"preview.png"} <= {p.name for p in textured.iterdir()}  # the demo's preview is on
+    assert f"Open {textured}/model.glb in any glTF viewer" in err and "stands upright" in err
+    assert f"Open {textured / 'report.html'} in a web browser" in err
+    assert "[sample photos] done in" in err and "photos rendered 5/5: photo_004.png" in err
+    assert "s rendering the sample photos" in err  # the demo's total counts the rendering
     scene = building_scene(seed=0, n_views=5, width=320, height=240)
     assert min(model_psnr(scene, textured)) > MIN_PSNR
     # a second run reuses the rendered sample instead of rendering it again

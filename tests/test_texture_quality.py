@@ -258,7 +258,9 @@ def test_several_pages_and_exports_of_a_real_run(oblique_building, tmp_path):
     def rows(v):
         return np.unique(np.round(np.asarray(v, dtype=np.float64), 4), axis=0)
 
-    np.testing.assert_array_equal(rows(glb.vertices), rows(mesh.vertices))
+    # the scene is Z-up, so the GLB stands upright by its node rotation: (x, y, z) -> (x, z, -y)
+    x, y, z = mesh.vertices.T
+    np.testing.assert_array_equal(rows(glb.vertices), rows(np.column_stack([x, z, -y])))
     assert len(glb.faces) == len(mesh.faces)
     obj = trimesh.load(files["obj"], force="mesh", process=False)
     assert len(obj.faces) == len(mesh.faces)

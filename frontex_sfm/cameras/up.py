@@ -177,7 +177,7 @@ def rotation_quaternion(rotation: np.ndarray) -> np.ndarray:
     from scipy.spatial.transform import Rotation
 
     q = Rotation.from_matrix(np.asarray(rotation, dtype=np.float64)).as_quat()
-    return -q if q[3] < 0 else q
+    return (-q if q[3] < 0 else q) + 0.0  # + 0.0: no -0.0 in the file
 
 
 def angle_deg(a: np.ndarray, b: np.ndarray) -> float:

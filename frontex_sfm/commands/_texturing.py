@@ -47,5 +47,6 @@ def run_texturing(scene, args: argparse.Namespace, output_dir: Path) -> int:
     for line in summary_lines(mesh.report):
         log.info(line)
     models = [str(p) for p in written if p.suffix in (".glb", ".wrl", ".obj")]
-    log.info("wrote %s (report: %s)", ", ".join(models), output_dir / "report.json")
+    reports = [str(p) for p in written if p.name in ("report.html", "preview.png", "report.json")]
+    log.info("wrote %s (report: %s)", ", ".join(models), ", ".join(reports))
     return 0

@@ -10,9 +10,10 @@ from __future__ import annotations
 import argparse
 import shutil
 import tempfile
+import time
 from pathlib import Path
 
-from ..progress import log
+from ..progress import StageTimer, log
 from ._texturing import add_texturing_flags, run_texturing
 
 MARKER = ".frontex-demo-v1"
@@ -32,11 +33,13 @@ def ensure_demo_workspace(folder: Path, regenerate: bool = False) -> Path:
     if (folder / MARKER).is_file() and not regenerate:
         log.info("sample workspace: %s (already there)", folder)
         return folder
-    log.info("rendering the sample scene's photos into %s ...", folder)
+    log.info("rendering the sample scene's 10 photos (1280 x 960, ray cast from the true texture) into %s",
+             folder)
     folder.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(dir=folder.parent, prefix=f".{folder.name}."))
     try:
-        write_colmap_workspace(demo_scene(), tmp)
+        with StageTimer().stage("sample photos"):
+            write_colmap_workspace(demo_scene(), tmp)
         (tmp / MARKER).write_text("frontex demo sample workspace\n")
         if folder.exists():
             shutil.rmtree(folder)
@@ -50,14 +53,34 @@ def ensure_demo_workspace(folder: Path, regenerate: bool = False) -> Path:
 def main(args: argparse.Namespace) -> int:
     from ..pipeline import check_output_dir, load_scene
 
+    start = time.perf_counter()
     out = check_output_dir(Path(args.output))
+    rendered = args.regenerate or not (out / "workspace" / MARKER).is_file()
     ws = ensure_demo_workspace(out / "workspace", args.regenerate)
+    rendering = time.perf_counter() - start
     scene = load_scene(mesh=ws / "meshed-poisson.ply", colmap=ws / "sparse" / "0", images=ws / "images")
     result_dir = out / "textured"
+    if getattr(args, "ExportOptions.preview", None) is None:
+        setattr(args, "ExportOptions.preview", True)  # the demo writes preview.png unless --no-preview
     code = run_texturing(scene, args, result_dir)
+    total = time.perf_counter() - start
+    if rendered:
+        log.info("demo: %.1f s in all (%.1f s rendering the sample photos, %.1f s texturing and writing)",
+                 total, rendering, total - rendering)
+    else:
+        log.info("demo: %.1f s in all (the sample photos were already there)", total)
     log.info("")
-    log.info("Look at %s/%s.glb in any glTF viewer (Blender, MeshLab, a web glTF viewer), "
-             "%s/%s.obj in MeshLab or Blender, %s/%s.wrl in a VRML viewer; the atlas pages are the "
-             "PNG files beside them and report.json has the figures.",
-             result_dir, args.name, result_dir, args.name, result_dir, args.name)
+    formats = getattr(args, "ExportOptions.formats", None) or ["glb", "wrl", "obj"]
+    model = lambda ext: f"{result_dir}/{args.name}.{ext}"  # noqa: E731
+    log.info("Open %s in a web browser: renders of the textured model beside the photos, the areas no photo saw, "
+             "the atlas and the figures (report.json has them too).", result_dir / "report.html")
+    if (result_dir / "preview.png").is_file():
+        log.info("%s is a picture of the textured model.", result_dir / "preview.png")
+    if "glb" in formats:
+        log.info("Open %s in any glTF viewer (Blender, three.js, a web glTF viewer): it stands upright.", model("glb"))
+    others = [f"{model(ext)}" for ext in ("obj", "wrl") if ext in formats]
+    if others:
+        log.info("%s keep the scene's frame, +Z up: readers that take +Y as up (Blender's OBJ importer, "
+                 "VRML viewers) show them lying down unless you add --up z, which rotates their vertices. "
+                 "The atlas pages are the PNG files beside them.", " and ".join(others))
     return code

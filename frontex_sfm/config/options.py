@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from typing import Literal, Union
 
-from pydantic import BaseModel, ConfigDict, Field, PositiveFloat, PositiveInt, model_validator
+from pydantic import BaseModel, ConfigDict, Field, PositiveFloat, PositiveInt, ValidationInfo, field_validator
 
 
 class _Options(BaseModel):
@@ -104,11 +104,12 @@ class ExportOptions(_Options):
                                            "the photos, unseen areas, atlas, per-photo figures")
     preview: bool = Field(False, description="write preview.png, the textured model from an overall viewpoint")
 
-    @model_validator(mode="after")
-    def _y_up_is_up_z(self):
-        if self.y_up and self.up not in ("auto", "z"):
-            raise ValueError(f"y_up (+Z up) contradicts up {self.up!r}: give only up")
-        return self
+    @field_validator("up")
+    @classmethod
+    def _y_up_is_up_z(cls, up: str, info: ValidationInfo) -> str:
+        if info.data.get("y_up") and up not in ("auto", "z"):
+            raise ValueError("y_up (the older spelling of up z) contradicts this up: give up alone")
+        return up
 
 
 class TextureOptions(_Options):

@@ -116,6 +116,15 @@ def render_html(report: dict, comparisons: Sequence[PhotoComparison], overviews:
     parts = [f'<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8"><title>frontex texturing report</title>'
              f"<style>{CSS}</style></head><body>",
              "<h1>frontex texturing report</h1>", _summary(report, files)]
+    parts.append("<h2>Areas no photo saw</h2>")
+    f_unseen, f_all = report.get("faces_unseen", 0), report.get("faces_textured", 0)
+    t_unseen = report.get("texels_unseen", 0)
+    t_all = t_unseen + report.get("texels_painted", 0)
+    parts.append(f"<p>{f_unseen:,} of {f_all:,} faces are seen by no photo; {t_unseen:,} of {t_all:,} chart texels "
+                 f"({100 * t_unseen / max(t_all, 1):.1f}%) are seen by no photo and filled. The whole model, "
+                 "from above the photos, on both sides:</p>")
+    parts.append(_legend())
+    parts.append('<div class="row">' + "".join(_figure(r.marked(), _e(cap), cap) for cap, r in overviews) + "</div>")
     parts.append("<h2>Renders of the textured model from the photos' viewpoints</h2>")
     if comparisons:
         parts.append("<p>Each row: the photo, the textured model rendered (ray cast) from the same camera, and the "
@@ -138,15 +147,6 @@ def render_html(report: dict, comparisons: Sequence[PhotoComparison], overviews:
             parts.append(f"<p>{head}</p><div class=\"row\">{''.join(row)}</div>")
     else:
         parts.append("<p class=\"muted\">No photo painted any texel.</p>")
-    parts.append("<h2>Areas no photo saw</h2>")
-    f_unseen, f_all = report.get("faces_unseen", 0), report.get("faces_textured", 0)
-    t_unseen = report.get("texels_unseen", 0)
-    t_all = t_unseen + report.get("texels_painted", 0)
-    parts.append(f"<p>{f_unseen:,} of {f_all:,} faces are seen by no photo; {t_unseen:,} of {t_all:,} chart texels "
-                 f"({100 * t_unseen / max(t_all, 1):.1f}%) are seen by no photo and filled. From above the "
-                 "photos, on both sides:</p>")
-    parts.append(_legend())
-    parts.append('<div class="row">' + "".join(_figure(r.marked(), _e(cap), cap) for cap, r in overviews) + "</div>")
     parts.append(_atlas(report, thumbnails))
     parts.append(_photos(report, comparisons))
     parts.append(_seams(report))
@@ -159,8 +159,11 @@ def render_html(report: dict, comparisons: Sequence[PhotoComparison], overviews:
 def _summary(report: dict, files: Sequence[str]) -> str:
     up = report.get("up") or {}
     rows = [("model files", _e(", ".join(dict.fromkeys(files)))),
-            ("faces", f"{report.get('faces', 0):,} in the mesh, {report.get('faces_textured', 0):,} textured, "
-                      f"{report.get('faces_unseen', 0):,} of them seen by no photo"),
+            ("faces", f"{report.get('faces', 0):,} in the mesh: "
+                      f"{report.get('faces_textured', 0) - report.get('faces_unseen', 0):,} painted from photos, "
+                      f"{report.get('faces_unseen', 0):,} seen by no photo"
+                      + (f", {report['faces'] - report['faces_textured']:,} not textured (NaN, zero area or duplicate)"
+                         if report.get("faces", 0) != report.get("faces_textured", 0) else "")),
             ("photos", f"{len(report.get('photos', []))} used" + (
                 f", {len(report.get('photos_skipped') or [])} skipped" if report.get("photos_skipped") else "")),
             ("atlas", f"{report.get('charts', 0):,} charts ({_e(report.get('chart_strategy', ''))}), "

@@ -7,12 +7,13 @@ in bytes.
 
 from __future__ import annotations
 
+import contextlib
 import contextvars
 import os
 import sys
 from importlib import metadata
 from pathlib import Path
-from typing import Iterable, Sequence
+from typing import Iterable, Iterator, Sequence
 
 #: The command line of the running CLI command (set by ``frontex_sfm.cli.main``); None when
 #: frontex is called from Python.
@@ -23,9 +24,15 @@ _COMMAND_LINE: contextvars.ContextVar[tuple[str, ...] | None] = contextvars.Cont
 LIBRARIES = ("numpy", "scipy", "pycolmap", "opencv-contrib-python-headless", "embreex", "xatlas", "PyMaxflow")
 
 
-def set_command_line(argv: Sequence[str]) -> None:
-    """Record the command line of this CLI run (``frontex`` and its arguments)."""
-    _COMMAND_LINE.set(("frontex", *[str(a) for a in argv]))
+@contextlib.contextmanager
+def command_line(argv: Sequence[str]) -> Iterator[None]:
+    """Within this block, reports record ``frontex`` + ``argv`` as their command line (the CLI
+    wraps each command in it; a Python caller after it records its API call again)."""
+    token = _COMMAND_LINE.set(("frontex", *[str(a) for a in argv]))
+    try:
+        yield
+    finally:
+        _COMMAND_LINE.reset(token)
 
 
 def invocation() -> dict:

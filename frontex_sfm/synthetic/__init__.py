@@ -21,7 +21,9 @@ from .render import (
     bilinear,
     camera_rays,
     cast_pixels,
+    empty_pixel_hits,
     pixel_samples,
+    rescaled_view,
     render_photo,
     render_photos,
     render_projective,
@@ -43,8 +45,8 @@ from .workspace import undistort_photo, write_colmap_workspace, write_scene_mesh
 __all__ = [
     "DEFAULT_BACKGROUND", "FaceFrames", "FacadeTexture", "MeshCaster", "Photometric", "RayHits",
     "SolidTexture", "SyntheticScene", "TextureField", "bake_atlas", "benchmark_scene", "bilinear", "building_scene",
-    "camera_rays", "cast_pixels", "curved_scene", "demo_scene", "look_at", "occlusion_scene",
+    "camera_rays", "cast_pixels", "curved_scene", "demo_scene", "empty_pixel_hits", "look_at", "occlusion_scene",
     "pixel_samples", "psnr", "render_photo", "render_photos", "render_projective", "render_textured",
-    "render_truth", "sharpness", "ssim", "undistort_photo", "write_colmap_workspace",
+    "render_truth", "rescaled_view", "sharpness", "ssim", "undistort_photo", "write_colmap_workspace",
     "write_scene_mesh",
 ]
