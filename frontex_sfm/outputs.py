@@ -137,12 +137,12 @@ def _up_summary(glb_up, up, formats: list[str]) -> str:
     text = glb_up.describe()
     where = []
     if "glb" in formats:
-        where.append("glTF: node rotation to +Y, vertices as in the scene" if glb_up.vector is not None
-                     and not np.array_equal(glb_up.rotation, np.eye(3)) else "glTF: scene frame")
+        where.append("GLB: node rotation to +Y, vertices untouched" if glb_up.vector is not None
+                     and not np.array_equal(glb_up.rotation, np.eye(3)) else "GLB: scene frame")
     other = [f.upper() for f in formats if f != "glb"]
     if other:
         where.append(f"{'/'.join(other)}: " + ("vertices rotated to +Y up" if up.rotates_vertices
-                                               else "scene frame (rotated only with an explicit --up axis)"))
+                                               else "scene frame (rotated for an explicit --up axis only)"))
     return text + ("; " + "; ".join(where) if where else "")
 
 

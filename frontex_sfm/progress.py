@@ -118,6 +118,7 @@ class Progress:
     """
 
     def __init__(self, total: int, what: str, unit: str | None = None) -> None:
+        """``total`` items; ``what``: plural noun ("depth maps"); ``unit``: singular ("photo")."""
         self.total = int(total)
         self.what = what
         self.done = 0
@@ -126,7 +127,7 @@ class Progress:
         if self.total > 1 and _bar_wanted():
             from tqdm import tqdm
 
-            self._bar = tqdm(total=self.total, desc=f"  {what}", unit=unit or " " + what.split()[-1].rstrip("s"),
+            self._bar = tqdm(total=self.total, desc=f"  {what}", unit=" " + (unit or "item"),
                              file=sys.stderr, leave=False, dynamic_ncols=True, mininterval=0.2)
             _BARS.append(self._bar)
         self._log_every = 1 if self.total <= LOG_EVERY_ITEM_UP_TO else max(1, self.total // 10)
@@ -161,7 +162,7 @@ class Progress:
 
 
 def progress(items: Iterable[T], total: int | None = None, what: str = "items",
-             describe: Callable[[T], str] | None = None) -> Iterator[T]:
+             describe: Callable[[T], str] | None = None, unit: str | None = None) -> Iterator[T]:
     """Yield ``items`` and report each one as done when the next is asked for (see Progress).
 
     Args:
@@ -169,6 +170,7 @@ def progress(items: Iterable[T], total: int | None = None, what: str = "items",
         total: number of items (default ``len(items)``).
         what: plural noun for the bar and the lines ("photos rendered").
         describe: optional ``item -> str`` for the log line ``"  <what> i/n: <describe(item)>"``.
+        unit: singular noun of the bar's rate ("photo": "2.1 s/photo").
 
     Example::
 
@@ -177,7 +179,7 @@ def progress(items: Iterable[T], total: int | None = None, what: str = "items",
     """
     if total is None:
         total = len(items)  # type: ignore[arg-type]
-    with Progress(total, what) as bar:
+    with Progress(total, what, unit) as bar:
         for i, item in enumerate(items):
             yield item
             if describe is None:

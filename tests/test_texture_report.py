@@ -235,3 +235,17 @@ def test_api_call_is_recorded(textured, tmp_path):
     write_outputs(mesh, tmp_path, ExportOptions(formats=["glb"], report=False))
     prov = json.loads((tmp_path / "report.json").read_text())["provenance"]
     assert "python_api" in prov and "command_line" not in prov
+
+
+def test_report_pictures_do_not_depend_on_the_thread_count(pinhole_ws, tmp_path):
+    _, ws = pinhole_ws
+    pages = []
+    for threads in (1, 2):
+        loaded = load_scene(mesh=ws / "meshed-poisson.ply", colmap=ws / "sparse" / "0", images=ws / "images")
+        mesh = texture(loaded, TextureOptions(threads=threads))
+        write_outputs(mesh, tmp_path / str(threads), ExportOptions(formats=["glb"], preview=True))
+        pages.append(tmp_path / str(threads))
+    one, two = (parse_page(p / "report.html") for p in pages)
+    assert [img["src"] for img in one.images] == [img["src"] for img in two.images]
+    assert (pages[0] / "preview.png").read_bytes() == (pages[1] / "preview.png").read_bytes()
+    assert report_psnr(pages[0] / "report.html") == report_psnr(pages[1] / "report.html")

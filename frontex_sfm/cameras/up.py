@@ -78,7 +78,7 @@ class UpChoice:
         vector: (3,) unit up vector in the scene frame, or None: the scene frame as it is.
         rotation: (3, 3) rotation scene frame -> written frame (``rotation @ vector = +Y``);
             the identity when ``vector`` is None.
-        how: a short phrase for the summary ("from the cameras, snapped to +Z", ...).
+        how: a short phrase for the summary ("the cameras' up, 0.3 deg from +Z", "--up z", ...).
     """
 
     option: str
@@ -93,7 +93,7 @@ class UpChoice:
         return self.option in AXES and not np.array_equal(self.rotation, np.eye(3))
 
     def describe(self) -> str:
-        """``"+Z (from the cameras, ...)"`` or ``"scene frame kept (...)"``."""
+        """``"+Z (the cameras' up, ...)"`` or ``"scene frame kept (...)"``."""
         if self.vector is None:
             return f"scene frame kept ({self.how})"
         return f"{format_vector(self.vector)} ({self.how})"
@@ -149,9 +149,9 @@ def choose_up(option: str, estimate: UpEstimate | None) -> UpChoice:
         why = "no cameras" if estimate is None or estimate.n_views == 0 else "the photos disagree on up"
         return UpChoice("auto", None, np.eye(3), why)
     if estimate.snapped:
-        how = (f"from the cameras, {angle_deg(estimate.raw, AXES['z']):.1f} deg from +Z: taken as +Z")
+        how = f"the cameras' up, {angle_deg(estimate.raw, AXES['z']):.1f} deg from +Z"
     else:
-        how = f"from the cameras' image-up vectors, {estimate.n_views} photos, spread {estimate.spread_deg:.0f} deg"
+        how = f"the cameras' up, {estimate.n_views} photos, spread {estimate.spread_deg:.0f} deg"
     return UpChoice("auto", estimate.vector, rotation_to_y_up(estimate.vector), how)
 
 

@@ -37,6 +37,8 @@ PREVIEW_SIZE = (960, 720)
 PREVIEW_SUPERSAMPLE = 1
 #: Vertical field of view of the overview cameras, degrees.
 OVERVIEW_FOV_DEG = 40.0
+#: Vertices (faces) sampled, evenly through the list, to frame a model (choose its viewpoint).
+FRAMING_POINTS = 20000
 #: Share of the overview frame (half width or height from the centre) the model may fill.
 FRAME_FILL = 0.9
 FACE_UNSEEN_RGB = np.array([230, 0, 230], dtype=np.float64)  # magenta
@@ -203,6 +205,7 @@ def overview_view(vertices: np.ndarray, up: np.ndarray, toward: np.ndarray, size
     v = np.asarray(vertices, dtype=np.float64)
     up = np.asarray(up, dtype=np.float64) / np.linalg.norm(up)
     centre = 0.5 * (v.min(axis=0) + v.max(axis=0))
+    v = v[::max(1, -(-len(v) // FRAMING_POINTS))]  # framing needs the extent, not every vertex
     radius = max(float(np.linalg.norm(v - centre, axis=1).max()), 1e-9)
     d = np.asarray(toward, dtype=np.float64) - centre
     d -= (d @ up) * up
@@ -242,7 +245,9 @@ def best_azimuth(vertices: np.ndarray, faces: np.ndarray, seen: np.ndarray, up: 
     the most photographed surface faces the camera: the area of seen faces times the cosine of
     their angle to the viewing direction, summed (occlusion ignored), over ``steps`` azimuths."""
     v = np.asarray(vertices, dtype=np.float64)
-    tri = v[np.asarray(faces)[np.asarray(seen, dtype=bool)]]
+    picked = np.flatnonzero(np.asarray(seen, dtype=bool))
+    picked = picked[::max(1, -(-len(picked) // FRAMING_POINTS))]  # a sum over faces: a sample is as good
+    tri = v[np.asarray(faces)[picked]]
     if len(tri) == 0:
         return 0.0
     n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])  # 2 x area x unit normal

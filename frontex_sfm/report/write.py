@@ -108,7 +108,7 @@ def _renders(mesh, evidence, renderer: ModelRenderer, data: dict, up: np.ndarray
             return renderer.compare(i, REPORT_LONG_SIDE, REPORT_SUPERSAMPLE)
         return renderer.render(overviews[i][1], REPORT_SUPERSAMPLE)
 
-    results = list(progress(thread_map(work, jobs, evidence.threads), len(jobs), "report renders"))
+    results = list(progress(thread_map(work, jobs, evidence.threads), len(jobs), "report renders", unit="render"))
     rendered = [(overviews[k][0], r) for k, r in enumerate(results[len(chosen):])]
     return results[:len(chosen)], rendered
 

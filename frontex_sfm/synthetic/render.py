@@ -401,7 +401,7 @@ def render_photos(scene: "SyntheticScene", views: Sequence[View] | None = None, 
     """
     views = list(scene.views if views is None else views)
     out = []
-    for k, view in enumerate(progress(views, what="photos rendered", describe=lambda v: v.name)):
+    for k, view in enumerate(progress(views, what="photos rendered", describe=lambda v: v.name, unit="photo")):
         pm = photometric[k] if photometric is not None else None
         if scale == 1.0:
             out.append(render_photo(scene, view, supersample, photometric=pm, threads=threads))
