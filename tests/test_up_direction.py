@@ -204,3 +204,23 @@ def test_y_up_is_an_alias_of_up_z_for_the_glb(tmp_path):
     assert ExportOptions(y_up=True).up == "auto"
     with pytest.raises(ValueError, match="y_up"):
         ExportOptions(y_up=True, up="x")
+
+
+def test_tilted_glb_passes_the_khronos_validator(tmp_path):
+    import os
+    import sys
+
+    sys.path.insert(0, str(Path(__file__).parent))
+    import gltf_validator
+
+    missing = gltf_validator.validator_missing()
+    if missing:
+        if os.environ.get("CI"):
+            pytest.fail(f"CI must run the Khronos glTF-Validator: {missing}")
+        pytest.skip(missing)
+    mesh, _ = tilted_building()
+    path = save_textured_mesh(mesh, tmp_path / "tilted.glb")[0]
+    assert "rotation" in glb_parts(path)[0]["nodes"][0]
+    report = gltf_validator.validate(path)
+    assert report["issues"]["numErrors"] == 0, gltf_validator.error_messages(report)
+    assert report["issues"]["numWarnings"] == 0, report["issues"]["messages"]

@@ -97,7 +97,8 @@ class ExportOptions(_Options):
     unlit: bool = Field(True, description="glTF material KHR_materials_unlit (photo textures)")
     up: Literal["auto", "x", "y", "z", "-x", "-y", "-z", "none"] = Field(
         "auto", description="the scene's up: auto (from the cameras' image-up vectors; +Z when they "
-                            "agree with it), an axis (write --up=-y for a negative one) or none. glTF: "
+                            "agree with it), an axis (on the command line a negative one as --up=-y) or "
+                            "none. glTF: "
                             "a node rotation making it +Y, vertices untouched; OBJ and WRL: vertices "
                             "rotated to +Y up for an explicit axis only")
     report: bool = Field(True, description="write report.html: renders of the textured model beside "
