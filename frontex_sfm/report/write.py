@@ -31,9 +31,9 @@ def report_up(mesh, choice) -> np.ndarray:
 
 
 def _best_photo_centre(mesh, evidence) -> np.ndarray:
+    """Centre of the photo that painted most texels (sets the overviews' azimuth)."""
     texels = mesh.report.get("texels_per_photo", {})
-    counts = [texels.get(v.name, 0) for v in evidence.views]
-    return evidence.views[int(np.argmax(counts))].center if counts else mesh.vertices.mean(axis=0) + 1.0
+    return evidence.views[int(np.argmax([texels.get(v.name, 0) for v in evidence.views]))].center
 
 
 def write_report_files(mesh, folder: Path, *, report: bool, preview: bool, up_choice=None,
@@ -42,8 +42,8 @@ def write_report_files(mesh, folder: Path, *, report: bool, preview: bool, up_ch
     """Write report.html and/or preview.png into ``folder`` (the staging folder).
 
     Args:
-        mesh: the TexturedMesh; without ``mesh.evidence`` (a mesh not made by texture()) only
-            the preview can be drawn, and no report is written.
+        mesh: the TexturedMesh; without ``mesh.evidence`` (a mesh not made by texture()) neither
+            file is written (the marks and the photo comparisons need the run's data).
         report / preview: which files to write.
         up_choice: the UpChoice the model files were written with (pictures drawn upright).
         files: names of the model files, for the report's summary.
@@ -56,9 +56,10 @@ def write_report_files(mesh, folder: Path, *, report: bool, preview: bool, up_ch
     """
     evidence = getattr(mesh, "evidence", None)
     written: list[Path] = []
+    if not (report or preview):
+        return written, 0.0
     if evidence is None:
-        if report or preview:
-            log.info("report.html / preview.png: not written (the mesh carries no texturing run to report)")
+        log.info("report.html / preview.png: not written (the mesh carries no texturing run to report)")
         return written, 0.0
     timer = StageTimer()
     with timer.stage("report"):
@@ -67,14 +68,16 @@ def write_report_files(mesh, folder: Path, *, report: bool, preview: bool, up_ch
         toward = _best_photo_centre(mesh, evidence)
         seen = np.asarray(evidence.candidates)[:, 0] >= 0
         azimuth = best_azimuth(mesh.vertices, mesh.faces, seen, up, toward)
-        if preview:
-            view = overview_view(mesh.vertices, up, toward, PREVIEW_SIZE, azimuth_deg=azimuth, name="preview")
-            image = renderer.render(view, PREVIEW_SUPERSAMPLE).image
-            ok, buf = cv2.imencode(".png", np.ascontiguousarray(image[:, :, ::-1]), [cv2.IMWRITE_PNG_COMPRESSION, 6])
+        data = report_data if report_data is not None else mesh.report
+        preview_view = overview_view(mesh.vertices, up, toward, PREVIEW_SIZE, azimuth_deg=azimuth,
+                                     name="preview") if preview else None
+        comparisons, rendered, preview_render = _renders(mesh, evidence, renderer, data, up, toward, azimuth,
+                                                         report, preview_view)
+        if preview_render is not None:
+            ok, buf = cv2.imencode(".png", np.ascontiguousarray(preview_render.image[:, :, ::-1]),
+                                   [cv2.IMWRITE_PNG_COMPRESSION, 6])
             written.append(write_atomic(folder / PREVIEW_NAME, buf.tobytes()))
         if report:
-            data = report_data if report_data is not None else mesh.report
-            comparisons, rendered = _renders(mesh, evidence, renderer, data, up, toward, azimuth)
             thumbs = _thumbnails(mesh, evidence)
     if report:
         timing = None
@@ -92,25 +95,33 @@ def write_report_files(mesh, folder: Path, *, report: bool, preview: bool, up_ch
 
 
 def _renders(mesh, evidence, renderer: ModelRenderer, data: dict, up: np.ndarray, toward: np.ndarray,
-             azimuth: float):
-    """The photo comparisons and the two marked overviews, spread over the run's threads."""
-    texels = [data.get("texels_per_photo", {}).get(v.name, 0) for v in evidence.views]
-    chosen = pick_photos(texels, evidence.views, REPORT_PHOTOS)
-    size = (REPORT_LONG_SIDE, round(REPORT_LONG_SIDE * 3 / 4))
-    overviews = [("overview (as preview.png)", overview_view(mesh.vertices, up, toward, size, azimuth_deg=azimuth)),
-                 ("overview from the other side, higher",
-                  overview_view(mesh.vertices, up, toward, size, elevation_deg=45.0, azimuth_deg=azimuth + 180.0))]
-    jobs = [("photo", i) for i in chosen] + [("overview", k) for k in range(len(overviews))]
+             azimuth: float, report: bool, preview_view):
+    """The photo comparisons, the two marked overviews (with ``report``) and the preview (with a
+    ``preview_view``), spread over the run's threads."""
+    jobs: list[tuple[str, object]] = []
+    overviews: list[tuple[str, object]] = []
+    if report:
+        texels = [data.get("texels_per_photo", {}).get(v.name, 0) for v in evidence.views]
+        size = (REPORT_LONG_SIDE, round(REPORT_LONG_SIDE * 3 / 4))
+        overviews = [("overview (as preview.png)", overview_view(mesh.vertices, up, toward, size, azimuth_deg=azimuth)),
+                     ("overview from the other side, higher",
+                      overview_view(mesh.vertices, up, toward, size, elevation_deg=45.0, azimuth_deg=azimuth + 180.0))]
+        jobs += [("photo", i) for i in pick_photos(texels, evidence.views, REPORT_PHOTOS)]
+        jobs += [("view", view) for _, view in overviews]
+    if preview_view is not None:
+        jobs.append(("view", preview_view))
 
     def work(job):
-        kind, i = job
+        kind, what = job
         if kind == "photo":
-            return renderer.compare(i, REPORT_LONG_SIDE, REPORT_SUPERSAMPLE)
-        return renderer.render(overviews[i][1], REPORT_SUPERSAMPLE)
+            return renderer.compare(what, REPORT_LONG_SIDE, REPORT_SUPERSAMPLE)
+        return renderer.render(what, PREVIEW_SUPERSAMPLE if what is preview_view else REPORT_SUPERSAMPLE)
 
     results = list(progress(thread_map(work, jobs, evidence.threads), len(jobs), "report renders", unit="render"))
-    rendered = [(overviews[k][0], r) for k, r in enumerate(results[len(chosen):])]
-    return results[:len(chosen)], rendered
+    comparisons = [r for (kind, _), r in zip(jobs, results) if kind == "photo"]
+    views = [r for (kind, _), r in zip(jobs, results) if kind == "view"]
+    rendered = [(caption, r) for (caption, _), r in zip(overviews, views)]
+    return comparisons, rendered, (views[-1] if preview_view is not None else None)
 
 
 def _thumbnails(mesh, evidence) -> list[np.ndarray]:
