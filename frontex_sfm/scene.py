@@ -167,9 +167,14 @@ def _calibrate_output_views(folder: Path) -> list[View]:
     paths = {}
     if report.is_file():
         data = json.loads(report.read_text())
+        # The images folder the COLMAP names are relative to (recorded since issue 10).
+        root = Path(data["images"]) if data.get("images") else None
         for photo in data.get("photos", []):
-            if photo.get("image_path"):
-                paths[photo.get("name")] = _recorded_path(Path(photo["image_path"]), folder)
+            name = photo.get("name")
+            if root is not None and name and (root / name).is_file():
+                paths[name] = root / name
+            elif photo.get("image_path"):
+                paths[name] = _recorded_path(Path(photo["image_path"]), folder)
     for v in views:
         v.image_path = paths.get(v.name)
     if not any(p is not None for p in paths.values()):

@@ -132,16 +132,28 @@ def _synthetic_yaml(tmp_path, *, n_second=12, planar=False, missing_size=False):
     ("planar", ["photo1.jpg", "one plane", "two planes", "p1_0"]),
     ("missing_size", ["photo1.jpg", "not found", "width"]),
 ])
-def test_bad_photo_is_named_and_nothing_is_written(tmp_path, kind, words):
+def test_bad_photo_is_named_and_the_others_are_written(tmp_path, kind, words):
     path = _synthetic_yaml(tmp_path, n_second=4 if kind == "few" else 12,
                            planar=kind == "planar", missing_size=kind == "missing_size")
+    # strict: all or nothing
     out = tmp_path / "out"
     with pytest.raises(FrontexError) as err:
-        calibrate(path, output_dir=out)
+        calibrate(path, output_dir=out, strict=True)
     for w in words:
         assert w in str(err.value), str(err.value)
     assert "photo0.jpg" not in str(err.value)
     assert not out.exists() and not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
+    # default: the good photo is written, the bad one listed with its reason
+    result = calibrate(path, output_dir=out)
+    assert [p.name for p in result.photos] == ["photo0.jpg"]
+    assert [f.name for f in result.failed] == ["photo1.jpg"]
+    for w in words:
+        assert w in result.failed[0].reason
+    rec = pycolmap.Reconstruction(str(out))
+    assert [im.name for im in rec.images.values()] == ["photo0.jpg"]
+    data = json.loads((out / "calibration.json").read_text())
+    assert [f["name"] for f in data["failed_photos"]] == ["photo1.jpg"]
+    assert "photo1.jpg" in result.table() and "not calibrated" in result.table()
 
 
 def test_cli_writes_a_model_pycolmap_loads(tmp_path):
@@ -159,15 +171,19 @@ def test_cli_writes_a_model_pycolmap_loads(tmp_path):
         assert np.allclose(np.asarray(cam.params), list(entry["camera"]["params"].values()), rtol=1e-15)
 
 
-def test_cli_error_exit_2_without_traceback(tmp_path):
+def test_cli_exit_1_when_a_photo_fails_and_2_with_strict(tmp_path):
     path = _synthetic_yaml(tmp_path, n_second=4)
     out = tmp_path / "cams"
-    proc = subprocess.run([str(FRONTEX), "calibrate", str(path), "-o", str(out), "--robust",
-                           "--camera-model", "SIMPLE_RADIAL"],
-                          capture_output=True, text=True, timeout=120)
+    args = [str(FRONTEX), "calibrate", str(path), "-o", str(out), "--robust", "--camera-model",
+            "PINHOLE"]
+    proc = subprocess.run(args + ["--strict"], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2
     assert "photo1.jpg" in proc.stderr and "Traceback" not in proc.stderr
     assert not out.exists()
+    proc = subprocess.run(args, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 1, proc.stderr
+    assert "photo1.jpg" in proc.stdout and "photo1.jpg" in proc.stderr and "Traceback" not in proc.stderr
+    assert [im.name for im in pycolmap.Reconstruction(str(out)).images.values()] == ["photo0.jpg"]
     proc = subprocess.run([str(FRONTEX), "calibrate", str(SAMPLE / "house.csv"), "-o", str(out),
                            "--outlier-threshold", "-1"], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2 and "Traceback" not in proc.stderr

@@ -14,6 +14,8 @@ from frontex_sfm.calibration.synthetic import random_camera, random_points
 from frontex_sfm.config.options import CalibrateOptions
 from frontex_sfm.errors import FrontexError
 
+PINHOLE = CalibrateOptions(camera_model="PINHOLE")
+
 
 def _random_params(rng, model):
     values = []
@@ -79,7 +81,7 @@ def test_noise_statistics_and_refined_beats_linear_over_many_seeds():
         n = int(rng.integers(12, 31))
         X = random_points(rng, cam, n)
         uv = cam.project(X) + rng.normal(0, sigma, (n, 2))
-        r = calibrate_photo(X, uv, cam.width, cam.height)
+        r = calibrate_photo(X, uv, cam.width, cam.height, options=PINHOLE)
         rms.append(r.rms_px)
         expected.append(expected_rms(sigma, n, k))
         noise.append(r.noise_sigma_px)
@@ -126,9 +128,13 @@ def test_distortion_is_recovered_from_noise_free_points(model, params, n):
     assert np.allclose(got, params, atol=1e-6 * np.abs(params).max() + 1e-7)
     assert r.rms_px < 1e-6
     assert np.abs(r.view.R - cam.R).max() < 1e-7
-    # the pinhole model cannot explain the same points
-    p = calibrate_photo(X, uv, cam.width, cam.height)
+    # the pinhole model cannot explain the same points, and auto finds the distortion
+    p = calibrate_photo(X, uv, cam.width, cam.height, options=PINHOLE)
     assert p.rms_px > 0.3 and p.rms_px > 1e5 * r.rms_px
+    auto = calibrate_photo(X, uv, cam.width, cam.height)
+    assert auto.model != "PINHOLE" and auto.rms_px < p.rms_px
+    if model == "SIMPLE_RADIAL":
+        assert auto.model == model and auto.rms_px < 1e-6
 
 
 def test_distortion_models_need_enough_points():
@@ -150,9 +156,10 @@ def test_robust_mode_drops_exactly_the_gross_outliers():
     ids = [f"P{i}" for i in range(n)]
     bad = [3, 11, 17]
     uv[bad] += np.array([[30.0, -12.0], [-8.0, 25.0], [15.0, 15.0]])
-    plain = calibrate_photo(X, uv, cam.width, cam.height, point_ids=ids)
+    plain = calibrate_photo(X, uv, cam.width, cam.height, point_ids=ids, options=PINHOLE)
     r = calibrate_photo(X, uv, cam.width, cam.height, point_ids=ids,
-                        options=CalibrateOptions(robust=True, outlier_threshold_px=4.0))
+                        options=CalibrateOptions(camera_model="PINHOLE", robust=True,
+                                                 outlier_threshold_px=4.0))
     assert sorted(r.dropped) == sorted(ids[i] for i in bad)
     assert r.num_points == n - 3
     assert r.rms_px < 1.3 * expected_rms(0.5, n - 3, 10)

@@ -36,22 +36,26 @@ def point3d_ids(result: "CalibrationResult") -> dict[str, int]:
 
 
 def build_reconstruction(result: "CalibrationResult") -> pycolmap.Reconstruction:
-    """One camera per photo (camera_id = image_id = photo index, 1-based), the photos with their
-    poses and all their clicked points as points2D, and the control points kept in at least one
-    photo as points3D whose tracks are those (kept) observations; a point's error is the RMS of
-    its reprojection errors, pixels."""
+    """One camera per photo or shared camera (camera_id = the image id of its first photo;
+    image_id = the photo's index in the file, 1-based), the photos with their poses and all
+    their clicked points as points2D, and the control points kept in at least one photo as
+    points3D whose tracks are those (kept) observations; a point's error is the RMS of its
+    reprojection errors, pixels. Image names are relative to ``result.image_root``."""
     rec = pycolmap.Reconstruction()
     ids = point3d_ids(result)
     tracks: dict[str, list[tuple[int, int]]] = {pid: [] for pid in ids}
+    added: set[int] = set()
     for photo in result.photos:
         view = photo.view
-        camera = pycolmap.Camera(model=photo.model, width=view.width, height=view.height,
-                                 params=np.asarray(view.camera.params), camera_id=view.image_id)
-        rec.add_camera_with_trivial_rig(camera)
-        obs = result.correspondences.photo(photo.name).observations
+        if photo.camera_id not in added:
+            camera = pycolmap.Camera(model=photo.model, width=view.width, height=view.height,
+                                     params=np.asarray(view.camera.params), camera_id=photo.camera_id)
+            rec.add_camera_with_trivial_rig(camera)
+            added.add(photo.camera_id)
+        obs = result.correspondences.photo(photo.source_name or photo.name).observations
         points2d = pycolmap.Point2DList([pycolmap.Point2D(np.asarray(obs[pid], dtype=np.float64))
                                          for pid in photo.point_ids])
-        image = pycolmap.Image(name=photo.name, points2D=points2d, camera_id=view.image_id,
+        image = pycolmap.Image(name=photo.name, points2D=points2d, camera_id=photo.camera_id,
                                image_id=view.image_id)
         rec.add_image_with_trivial_frame(image, view.cam_from_world)
         kept = set(photo.used_ids)
@@ -80,8 +84,10 @@ def photo_json(photo) -> dict:
     view, lin = photo.view, photo.linear
     return {
         "name": photo.name,
+        "name_in_file": photo.source_name or photo.name,
         "image_id": view.image_id,
-        "camera_id": view.image_id,
+        "camera_id": photo.camera_id,
+        "shared_camera": photo.camera,
         "image_path": str(view.image_path) if view.image_path is not None else None,
         "width": view.width,
         "height": view.height,
@@ -99,6 +105,8 @@ def photo_json(photo) -> dict:
         "max_px": photo.max_px,
         "noise_sigma_px": photo.noise_sigma_px,
         "dropped": list(photo.dropped),
+        "model_choice": photo.model_choice,
+        "principal_point_prior_px": photo.principal_point_prior_px,
         # A dropped point can fall behind the final camera: its error is then not a number (null).
         "residuals_px": {pid: (e if np.isfinite(e) else None) for pid, e in photo.residuals_px.items()},
         "residuals_uv_px": {pid: (_floats(r) if np.all(np.isfinite(r)) else None)
@@ -122,9 +130,27 @@ def result_json(result: "CalibrationResult") -> dict:
         "pose_convention": "cam_from_world: X_cam = R X + t; camera_center = -R^T t",
         "rms_definition": "sqrt(mean over kept points of |projected - clicked|^2), pixels",
         "options": result.options.model_dump(),
+        "images": str(result.image_root) if result.image_root is not None else None,
         "model_params": {p.model: list(MODEL_PARAMS[p.model]) for p in result.photos},
         "points3D_ids": point3d_ids(result),
+        "cameras": [camera_json(c) for c in result.cameras],
         "photos": [photo_json(p) for p in result.photos],
+        "failed_photos": [{"name": f.name, "reason": f.reason} for f in result.failed],
+    }
+
+
+def camera_json(camera) -> dict:
+    """calibration.json's entry for one COLMAP camera (a SharedCamera)."""
+    return {
+        "camera_id": camera.camera_id,
+        "name": camera.name,
+        "photos": list(camera.photos),
+        "model": camera.model,
+        "params": camera.params,
+        "params_std": camera.param_std,
+        "noise_sigma_px": camera.sigma_px,
+        "principal_point_prior_px": camera.principal_point_prior_px,
+        "model_choice": camera.model_choice,
     }
 
 

@@ -91,6 +91,28 @@ class WorldNormalisation:
 
 
 @dataclass
+class PrincipalPointPrior:
+    """A Gaussian prior on the principal point: (cx, cy) ~ N(centre, sigma_px^2 I).
+
+    It enters the least squares as two extra residuals ``(c - centre) / sigma_px``, weighed against
+    reprojection residuals in pixels, i.e. as if the click noise were 1 px per coordinate (a
+    principal point sigma_px away from the centre costs as much as one click 1 px off).
+    """
+
+    centre: np.ndarray
+    sigma_px: float
+
+    def residuals(self, cxcy: np.ndarray) -> np.ndarray:
+        return (np.asarray(cxcy, dtype=np.float64) - self.centre) / self.sigma_px
+
+
+def principal_point_columns(model: str) -> list[int]:
+    """Indices of cx and cy in the model's parameter vector."""
+    names = MODEL_PARAMS[model]
+    return [names.index("cx"), names.index("cy")]
+
+
+@dataclass
 class Refinement:
     """Result of one refinement.
 
@@ -101,6 +123,9 @@ class Refinement:
         param_std: one-sigma standard deviation of each intrinsic, from the Gauss-Newton
             covariance scaled by the residual variance (None when not determined).
         nfev: function evaluations; status: scipy's termination status.
+        jacobian: (2N [+ 2], k) Jacobian of the residuals (points' rows first, then the prior's)
+            at the solution, in the normalised world (for the leave-one-out criterion).
+        prior: the principal-point prior used, or None.
     """
 
     model: str
@@ -113,6 +138,8 @@ class Refinement:
     nfev: int = 0
     status: int = 0
     extra: dict = field(default_factory=dict)
+    jacobian: np.ndarray | None = None
+    prior: PrincipalPointPrior | None = None
 
     @property
     def errors(self) -> np.ndarray:
@@ -130,13 +157,16 @@ def initial_params(model: str, linear: LinearCamera) -> np.ndarray:
 class _Problem:
     """Residuals and Jacobian of the reprojection error for one photo (normalised world)."""
 
-    def __init__(self, model: str, Xn: np.ndarray, uv: np.ndarray, R0: np.ndarray):
+    def __init__(self, model: str, Xn: np.ndarray, uv: np.ndarray, R0: np.ndarray,
+                 prior: PrincipalPointPrior | None = None):
         self.M = model_matrix(model)
         self.nq = self.M.shape[1]
         self.Xn = Xn
         self.uv = uv
         self.R0 = R0
         self.R0X = Xn @ R0.T
+        self.prior = prior
+        self.pp_cols = principal_point_columns(model)
 
     def split(self, x: np.ndarray):
         return x[: self.nq], x[self.nq: self.nq + 3], x[self.nq + 3:]
@@ -149,7 +179,10 @@ class _Problem:
         q, _, _ = self.split(x)
         Xc = self.cam_points(x)
         uv = project_normalised(self.M @ q, Xc[:, :2] / Xc[:, 2:3])
-        return (uv - self.uv).ravel()
+        r = (uv - self.uv).ravel()
+        if self.prior is None:
+            return r
+        return np.concatenate([r, self.prior.residuals(q[self.pp_cols])])
 
     def jacobian(self, x: np.ndarray) -> np.ndarray:
         q, delta, _ = self.split(x)
@@ -167,13 +200,18 @@ class _Problem:
         d_proj[:, :, 2] = -xy / z[:, None]
         d_uv_dXc = d_xy @ d_proj                  # (N, 2, 3)
         d_rot = -skew_matrix(RX) @ so3_left_jacobian(delta)   # d(Xc)/d(delta), (N, 3, 3)
-        J = np.concatenate([d_g @ self.M, d_uv_dXc @ d_rot, d_uv_dXc], axis=2)
-        return J.reshape(2 * n, -1)
+        J = np.concatenate([d_g @ self.M, d_uv_dXc @ d_rot, d_uv_dXc], axis=2).reshape(2 * n, -1)
+        if self.prior is None:
+            return J
+        Jp = np.zeros((2, J.shape[1]))
+        Jp[0, self.pp_cols[0]] = Jp[1, self.pp_cols[1]] = 1.0 / self.prior.sigma_px
+        return np.vstack([J, Jp])
 
 
 def refine_camera(points3d: np.ndarray, points2d: np.ndarray, model: str, *,
                   start_params: np.ndarray, R0: np.ndarray, t0: np.ndarray,
-                  loss: str = "linear", f_scale: float = 1.0) -> Refinement:
+                  loss: str = "linear", f_scale: float = 1.0,
+                  prior: PrincipalPointPrior | None = None) -> Refinement:
     """Minimise the reprojection error of one camera over its intrinsics and pose.
 
     Args:
@@ -184,6 +222,7 @@ def refine_camera(points3d: np.ndarray, points2d: np.ndarray, model: str, *,
         loss: "linear" (plain least squares, Levenberg-Marquardt) or a robust scipy loss
             ("cauchy", "soft_l1"; trust-region reflective, since MINPACK's LM has no loss).
         f_scale: residual size (pixels) where a robust loss starts to discount.
+        prior: optional principal-point prior (two extra residuals, see PrincipalPointPrior).
 
     Returns:
         Refinement in the user's world frame.
@@ -191,7 +230,7 @@ def refine_camera(points3d: np.ndarray, points2d: np.ndarray, model: str, *,
     points3d = np.asarray(points3d, dtype=np.float64)
     points2d = np.asarray(points2d, dtype=np.float64)
     norm = WorldNormalisation.of(points3d)
-    problem = _Problem(model, norm.apply(points3d), points2d, R0)
+    problem = _Problem(model, norm.apply(points3d), points2d, R0, prior)
     x0 = np.concatenate([np.asarray(start_params, dtype=np.float64), np.zeros(3),
                          norm.pose_to_normalised(R0, np.asarray(t0, dtype=np.float64))])
     tol = dict(ftol=1e-14, xtol=1e-14, gtol=1e-14)
@@ -203,16 +242,20 @@ def refine_camera(points3d: np.ndarray, points2d: np.ndarray, model: str, *,
                             loss=loss, f_scale=f_scale, x_scale="jac", max_nfev=200 * len(x0), **tol)
     q, delta, t_n = problem.split(sol.x)
     R = so3_exp(delta) @ R0
-    residuals = sol.fun.reshape(-1, 2)
+    n = len(points3d)
+    residuals = sol.fun[: 2 * n].reshape(-1, 2)
     depths = problem.cam_points(sol.x)[:, 2] * norm.scale
+    # The Jacobian at the solution (the robust loss's sol.jac is rescaled; recompute it plain).
+    J = problem.jacobian(sol.x)
     return Refinement(model=model, params=q.copy(), R=R, t=norm.pose_from_normalised(R, t_n),
                       residuals=residuals, depths=depths,
-                      param_std=_param_std(model, sol.jac, residuals, len(sol.x)),
-                      nfev=int(sol.nfev), status=int(sol.status))
+                      param_std=_param_std(model, J, sol.fun, len(sol.x)),
+                      nfev=int(sol.nfev), status=int(sol.status), jacobian=J, prior=prior)
 
 
 def _param_std(model: str, J: np.ndarray, residuals: np.ndarray, k: int) -> dict[str, float] | None:
-    """One-sigma std of the intrinsics: sqrt(diag(sigma^2 (J^T J)^-1)), sigma^2 = SSR / (2N - k)."""
+    """One-sigma std of the intrinsics: sqrt(diag(sigma^2 (J^T J)^-1)), sigma^2 = SSR / (m - k)
+    with m the residuals (2N, plus 2 with a prior)."""
     dof = residuals.size - k
     if dof <= 0:
         return None

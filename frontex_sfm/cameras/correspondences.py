@@ -9,10 +9,11 @@ YAML (see docs/correspondences.md)::
       - image: photos/IMG_0001.jpg   # relative to this file's folder; the COLMAP image name
         width: 6000                  # optional when the image file can be read
         height: 4000
+        camera: canon_24mm           # optional: photos with the same camera share intrinsics
         points: {A: [1021.5, 2950.25], B: [4870.0, 3012.5]}   # id -> [u, v] pixels
 
-CSV: header exactly ``photo,point_id,X,Y,Z,u,v`` (optionally followed by ``,width,height``), one
-row per observation. Pixels follow COLMAP's convention (the top-left pixel's centre is (0.5, 0.5)).
+CSV: header ``photo,point_id,X,Y,Z,u,v``, optionally followed by ``width,height`` and/or
+``camera`` (in any order after the seven), one row per observation. Pixels follow COLMAP's convention (the top-left pixel's centre is (0.5, 0.5)).
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ from ..errors import InputFileError
 
 CSV_HEADER = ("photo", "point_id", "X", "Y", "Z", "u", "v")
 CSV_SIZE_COLUMNS = ("width", "height")
+CSV_OPTIONAL_COLUMNS = ("width", "height", "camera")
 
 
 @dataclass
@@ -41,6 +43,8 @@ class PhotoObservations:
         width, height: photo size in pixels when the file gives it, else None (read from the image).
         observations: point id -> (2,) pixel position (u right, v down; COLMAP convention).
         line: line of the file where the photo is defined (for messages), or None.
+        camera: name of the physical camera (camera + lens) that took the photo, or None; photos
+            with the same name share their intrinsics in ``frontex calibrate``.
     """
 
     name: str
@@ -49,6 +53,7 @@ class PhotoObservations:
     height: int | None
     observations: dict[str, np.ndarray]
     line: int | None = None
+    camera: str | None = None
 
 
 @dataclass
@@ -190,7 +195,7 @@ def _yaml_photo(path: Path, folder: Path, node, line: int, points: dict) -> Phot
     if not isinstance(node, LineMap):
         raise InputFileError(path, "each entry of 'photos' must be a mapping with 'image' and "
                              "'points'.", line=line)
-    allowed = ("image", "width", "height", "points")
+    allowed = ("image", "width", "height", "camera", "points")
     for key in node:
         if key not in allowed:
             raise InputFileError(path, f"unknown key {key!r} in a photo entry.",
@@ -204,6 +209,7 @@ def _yaml_photo(path: Path, folder: Path, node, line: int, points: dict) -> Phot
     if (width is None) != (height is None):
         raise InputFileError(path, f"photo {name!r} gives only one of width and height.",
                              "Give both, or neither (then the image is read).", line=node.line)
+    camera = _yaml_camera(path, node, name)
     obs_node = node.get("points")
     if not isinstance(obs_node, LineMap):
         raise InputFileError(path, f"photo {name!r} needs 'points: {{id: [u, v], ...}}'.",
@@ -221,7 +227,19 @@ def _yaml_photo(path: Path, folder: Path, node, line: int, points: dict) -> Phot
                              "Define them under 'points' or fix the spelling.",
                              line=obs_node.lines[unknown[0]])
     return PhotoObservations(name=name, image_path=_resolve(folder, name), width=width,
-                             height=height, observations=observations, line=node.line)
+                             height=height, observations=observations, line=node.line, camera=camera)
+
+
+def _yaml_camera(path: Path, node: LineMap, name: str) -> str | None:
+    if "camera" not in node:
+        return None
+    value = node["camera"]
+    if isinstance(value, bool) or not isinstance(value, (str, int)) or not str(value).strip():
+        raise InputFileError(path, f"camera of photo {name!r} must be a name (e.g. 'camera: "
+                             f"nikon_d800_24mm'), got {value!r}.",
+                             "Photos with the same camera name share their intrinsics.",
+                             line=node.lines["camera"])
+    return str(value).strip()
 
 
 def _yaml_size(path: Path, node: LineMap, key: str, name: str) -> int | None:
@@ -261,11 +279,14 @@ def _load_csv(path: Path) -> Correspondences:
     if not rows:
         raise InputFileError(path, "is empty.", f"The first line must be the header {expected}.", line=1)
     header = tuple(cell.strip() for cell in rows[0])
-    with_size = header == CSV_HEADER + CSV_SIZE_COLUMNS
-    if header != CSV_HEADER and not with_size:
+    extra = header[len(CSV_HEADER):]
+    if (header[:len(CSV_HEADER)] != CSV_HEADER or any(c not in CSV_OPTIONAL_COLUMNS for c in extra)
+            or len(set(extra)) != len(extra) or (("width" in extra) != ("height" in extra))):
         raise InputFileError(path, f"header is {','.join(header)!r}.",
-                             f"It must be exactly {expected} (optionally followed by ,width,height).",
-                             line=1)
+                             f"It must start exactly {expected}, optionally followed by width,height and/or "
+                             "camera (see docs/correspondences.md).", line=1)
+    with_size = "width" in extra
+    col = {c: len(CSV_HEADER) + extra.index(c) for c in extra}
     ncol = len(header)
     points: dict[str, np.ndarray] = {}
     point_line: dict[str, int] = {}
@@ -301,12 +322,21 @@ def _load_csv(path: Path) -> Correspondences:
             point_line[pid] = index
         width = height = None
         if with_size:
-            width, height = _csv_size(path, cells[7], cells[8], index)
+            width, height = _csv_size(path, cells[col["width"]], cells[col["height"]], index)
+        camera = (cells[col["camera"]] or None) if "camera" in col else None
         photo = photos.get(name)
         if photo is None:
             photo = PhotoObservations(name=name, image_path=_resolve(folder, name), width=width,
-                                      height=height, observations={}, line=index)
+                                      height=height, observations={}, line=index, camera=camera)
             photos[name] = photo
+        elif camera is not None and camera != photo.camera:
+            if photo.camera is None:
+                photo.camera = camera
+            else:
+                raise InputFileError(path, f"photo {name!r} has camera {camera!r} here but "
+                                     f"{photo.camera!r} on line {photo.line}.",
+                                     "A photo is taken with one camera; give its rows one camera "
+                                     "name (or leave the others empty).", line=index)
         elif (width, height) != (photo.width, photo.height) and width is not None:
             if photo.width is None:
                 photo.width, photo.height = width, height

@@ -170,6 +170,44 @@ def make_check_scene(
         noisy = uv[sel] + click_noise_px * rng.standard_normal((len(sel), 2))
         marks[view.name] = {ids[i]: noisy[j] for j, i in enumerate(sel)}
 
+    return _with_colmap_model(rng, true_views, true_points, marks, rotation_noise_deg=rotation_noise_deg,
+                              centre_noise_m=centre_noise_m, wrong_focal=wrong_focal,
+                              wrong_rotation=wrong_rotation, wrong_principal_point={},
+                              mistype=mistype, n_sparse_points=n_sparse_points)
+
+
+def make_survey_check_scene(
+    seed: int = 0,
+    wrong_focal: dict[int, float] | None = None,
+    wrong_rotation: dict[int, float] | None = None,
+    wrong_principal_point: dict[int, float] | None = None,
+    rotation_noise_deg: float = 0.02,
+    centre_noise_m: float = 0.01,
+    n_sparse_points: int = 40,
+    **survey_args,
+) -> CheckScene:
+    """The check on the survey of issue 10 (``calibration.synthetic.survey_scene``: 10 photos of
+    1600 x 1200 from 3 physical cameras, two of them with lens distortion (the COLMAP model has
+    the true OPENCV cameras), 6-18 marks per photo, 0.5 px click noise), with faults as in
+    :func:`make_check_scene`; ``wrong_principal_point``: photo index -> pixels the COLMAP
+    principal point is moved (in a random direction)."""
+    from ..calibration.synthetic import survey_scene
+
+    survey = survey_scene(seed, **survey_args)
+    rng = np.random.default_rng([seed, 1])
+    return _with_colmap_model(rng, survey.true_views, survey.points, survey.marks,
+                              rotation_noise_deg=rotation_noise_deg, centre_noise_m=centre_noise_m,
+                              wrong_focal=wrong_focal or {}, wrong_rotation=wrong_rotation or {},
+                              wrong_principal_point=wrong_principal_point or {}, mistype=None,
+                              n_sparse_points=n_sparse_points)
+
+
+def _with_colmap_model(rng, true_views, true_points, marks, *, rotation_noise_deg, centre_noise_m,
+                       wrong_focal, wrong_rotation, wrong_principal_point, mistype,
+                       n_sparse_points) -> CheckScene:
+    """The COLMAP model of the true views in a random frame, with pose noise and the faults."""
+    width, height = true_views[0].width, true_views[0].height
+
     colmap_from_control = random_similarity(rng)
     rec = pycolmap.Reconstruction()
     faulty: dict[str, str] = {}
@@ -193,12 +231,17 @@ def make_check_scene(
             for idx in view.camera.focal_length_idxs():
                 params[idx] *= wrong_focal[k]
             faulty[view.name] = f"focal length x{wrong_focal[k]:g}"
-        camera = pycolmap.Camera(model=model, width=WIDTH, height=HEIGHT, params=params, camera_id=k + 1)
+        if k in wrong_principal_point:
+            angle = rng.uniform(0.0, 2.0 * np.pi)
+            idx = list(view.camera.principal_point_idxs())
+            params[idx] += wrong_principal_point[k] * np.array([np.cos(angle), np.sin(angle)])
+            faulty[view.name] = f"principal point off by {wrong_principal_point[k]:g} px"
+        camera = pycolmap.Camera(model=view.camera.model.name, width=width, height=height, params=params, camera_id=k + 1)
         rec.add_camera_with_trivial_rig(camera)
         pose_noisy = pycolmap.Rigid3d(pycolmap.Rotation3d(R), -R @ centre)
         # 2D features: the sparse points this photo sees (true projections), for a realistic model.
         uv, in_front = project_points(view, sparse)
-        seen = np.flatnonzero(in_front & np.all((uv > 0) & (uv < np.array([WIDTH, HEIGHT])), axis=1))
+        seen = np.flatnonzero(in_front & np.all((uv > 0) & (uv < np.array([width, height])), axis=1))
         points2d = pycolmap.Point2DList([pycolmap.Point2D(uv[i]) for i in seen])
         image = pycolmap.Image(name=view.name, points2D=points2d, camera_id=k + 1, image_id=k + 1)
         images.append((image, pose_noisy))

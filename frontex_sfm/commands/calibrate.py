@@ -1,4 +1,9 @@
-"""``frontex calibrate CORRESPONDENCES -o OUT_DIR``: cameras from hand-entered control points."""
+"""``frontex calibrate CORRESPONDENCES -o OUT_DIR``: cameras from hand-entered control points.
+
+Exit status 0 when every photo was calibrated, 1 when some could not be (the others are written
+and the failed ones listed), 2 on bad input or, with --strict, when any photo fails (nothing
+written).
+"""
 
 from __future__ import annotations
 
@@ -19,10 +24,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("-o", "--output", required=True, metavar="OUT_DIR",
                         help="folder for the COLMAP model (cameras/images/points3D.bin) and "
                              "calibration.json")
-    parser.add_argument("--camera-model", choices=typing.get_args(CameraModelName),
+    parser.add_argument("--camera-model", choices=("auto", *typing.get_args(CameraModelName)),
                         default=defaults.camera_model,
-                        help="COLMAP camera model to fit (default %(default)s; SIMPLE_RADIAL needs "
-                             ">= 8 points per photo, OPENCV >= 12)")
+                        help="COLMAP camera model to fit (default %(default)s: per photo or shared "
+                             "camera the richest of PINHOLE, SIMPLE_RADIAL (>= 8 points), OPENCV "
+                             "(>= 12 well-spread points) that predicts left-out points best)")
     parser.add_argument("--robust", action="store_true",
                         help="robust loss and rejection of points whose error exceeds "
                              "--outlier-threshold (the dropped points are named)")
@@ -31,17 +37,47 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                                            "error, pixels (default %(default)s)")
 
 
+    parser.add_argument("--images", metavar="DIR",
+                        help="images folder: COLMAP image names are the photos' paths relative to "
+                             "it (default: the correspondence file's folder, or the photos' common "
+                             "folder when they are not all inside it)")
+    parser.add_argument("--share-camera", action="store_true",
+                        help="all photos were taken with one camera and lens: one set of "
+                             "intrinsics refined jointly (photos' 'camera' keys give finer groups)")
+    parser.add_argument("--principal-point-prior", type=float, metavar="PX",
+                        default=defaults.principal_point_prior_px,
+                        help="standard deviation (px) of the principal point about the photo's "
+                             "centre, for photos or cameras with fewer than "
+                             f"{defaults.principal_point_prior_points} points (default: 2%% of the "
+                             "photo's longer side)")
+    parser.add_argument("--principal-point-prior-points", type=int, metavar="N",
+                        default=defaults.principal_point_prior_points,
+                        help="apply that prior below this many points (default %(default)s; 0: never)")
+    parser.add_argument("--strict", action="store_true",
+                        help="a photo that cannot be calibrated stops the run and nothing is "
+                             "written (default: the others are written, exit status 1)")
+
+
 def main(args: argparse.Namespace) -> int:
     from ..calibration import calibrate
     from ..progress import log
 
     try:
         options = CalibrateOptions(camera_model=args.camera_model, robust=args.robust,
-                                   outlier_threshold_px=args.outlier_threshold)
+                                   outlier_threshold_px=args.outlier_threshold,
+                                   share_camera=args.share_camera, strict=args.strict,
+                                   principal_point_prior_px=args.principal_point_prior,
+                                   principal_point_prior_points=args.principal_point_prior_points)
     except ValidationError as exc:
         problem = "; ".join(f"{'.'.join(map(str, e['loc']))}: {e['msg']}" for e in exc.errors())
         raise FrontexError(f"invalid option ({problem}).") from None
-    result = calibrate(args.correspondences, options=options, output_dir=args.output)
+    result = calibrate(args.correspondences, options=options, output_dir=args.output,
+                       images=args.images)
     print(result.table())
-    log.info("wrote %s (COLMAP model + calibration.json)", args.output)
+    log.info("wrote %s (COLMAP model + calibration.json; image names relative to %s)",
+             args.output, result.image_root)
+    if result.failed:
+        log.error("%d photo(s) could not be calibrated and are not in the model: %s",
+                  len(result.failed), ", ".join(f.name for f in result.failed))
+        return 1
     return 0

@@ -21,8 +21,10 @@ CameraModelName = Literal["SIMPLE_PINHOLE", "PINHOLE", "SIMPLE_RADIAL", "RADIAL"
 class CalibrateOptions(_Options):
     """Camera calibration from 2D-3D control points (normalised DLT, then Levenberg-Marquardt)."""
 
-    camera_model: CameraModelName = Field(
-        "PINHOLE", description="COLMAP camera model fitted in the refinement (zero skew)")
+    camera_model: Union[Literal["auto"], CameraModelName] = Field(
+        "auto", description="COLMAP camera model fitted in the refinement (zero skew); auto: per "
+                            "photo (or shared camera) the richest of PINHOLE, SIMPLE_RADIAL (8+ "
+                            "points), OPENCV (12+ well-spread points) that predicts left-out points best")
     robust: bool = Field(False, description="robust (Cauchy) loss and outlier rejection")
     outlier_threshold_px: PositiveFloat = Field(
         4.0, description="with robust: points whose reprojection error exceeds this are dropped")
@@ -31,6 +33,19 @@ class CalibrateOptions(_Options):
     planarity_tolerance: PositiveFloat = Field(
         0.01, description="a photo's control points are refused as (nearly) coplanar when their "
                           "RMS distance from their best plane is below this fraction of their extent")
+    principal_point_prior_px: Union[PositiveFloat, None] = Field(
+        None, description="standard deviation (pixels) of the principal point about the photo's "
+                          "centre, a prior for photos or cameras with few points; None: 2% of the "
+                          "photo's longer side")
+    principal_point_prior_points: int = Field(
+        12, ge=0, description="the principal-point prior applies to a photo (or shared camera) "
+                              "with fewer control points than this; 0: never")
+    share_camera: bool = Field(
+        False, description="all photos were taken with one camera and lens: one set of intrinsics, "
+                           "refined jointly (photos' own 'camera' keys are then ignored)")
+    strict: bool = Field(
+        False, description="a photo that cannot be calibrated stops the run and nothing is written "
+                           "(default: the others are written and the run exits with status 1)")
 
 
 class CheckOptions(_Options):

@@ -1,0 +1,85 @@
+"""Verdicts of ``frontex check`` on the survey scene of issue 10, with perturbed photos.
+
+    python benchmarks/bench_check_survey.py [--seeds 8]
+
+The scene (``check.synthetic.make_survey_check_scene``): 10 photos of 1600 x 1200 around a
+building, three physical cameras (two with lens distortion), 6-18 marks per photo, 0.5 px click
+noise, small COLMAP pose noise. Cases: unperturbed; 1 perturbed photo (focal +10 %); 2 (and rotation 3 deg); 3
+(and principal point 60 px), the perturbed photos drawn per seed. Per case and seed it prints the photos
+flagged (suspicious or failed) against the perturbed ones, the good control points called
+outliers, and the largest ratio of a good photo's RMS to its RMS in the unperturbed run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import resource
+import time
+
+import numpy as np
+
+from frontex_sfm.check import check
+from frontex_sfm.check.synthetic import make_survey_check_scene
+from frontex_sfm.errors import FrontexError
+
+def cases(seed: int) -> dict[str, dict]:
+    """The perturbed photos differ from seed to seed (drawn from the seed)."""
+    a, b, c = (int(i) for i in np.random.default_rng([seed, 99]).choice(10, 3, replace=False))
+    return {
+        "none": {},
+        "1 bad": {"wrong_focal": {a: 1.1}},
+        "2 bad": {"wrong_focal": {a: 1.1}, "wrong_rotation": {b: 3.0}},
+        "3 bad": {"wrong_focal": {a: 1.1}, "wrong_rotation": {b: 3.0}, "wrong_principal_point": {c: 60.0}},
+    }
+
+
+def run(seed: int, case: dict):
+    scene = make_survey_check_scene(seed, **case)
+    return scene, check(scene.reconstruction, scene.correspondences())
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seeds", type=int, default=8)
+    args = parser.parse_args()
+    cpu0, wall0 = resource.getrusage(resource.RUSAGE_SELF), time.perf_counter()
+    totals = {c: {"exact": 0, "extra": 0, "missed": 0, "outliers": 0, "ratio": []} for c in cases(0)}
+    for seed in range(args.seeds):
+        try:
+            _, base = run(seed, {})
+        except FrontexError as exc:
+            print(f"seed {seed}: unperturbed check refused: {exc}")
+            continue
+        base_rms = {p.name: p.figures.get("rms_px") for p in base.photos}
+        for cname, case in cases(seed).items():
+            try:
+                scene, result = run(seed, case)
+            except FrontexError as exc:
+                print(f"seed {seed} {cname}: refused: {str(exc)[:200]}")
+                continue
+            flagged = sorted(p.name for p in result.photos if p.verdict != "ok")
+            bad = sorted(scene.faulty)
+            good_ratio = [p.figures["rms_px"] / base_rms[p.name] for p in result.photos
+                          if p.name not in scene.faulty and p.figures.get("rms_px") and base_rms.get(p.name)]
+            t = totals[cname]
+            t["exact"] += flagged == bad
+            t["extra"] += len(set(flagged) - set(bad))
+            t["missed"] += len(set(bad) - set(flagged))
+            t["outliers"] += len(result.outliers)
+            t["ratio"].append(max(good_ratio) if good_ratio else np.nan)
+            verdicts = {p.name: p.verdict for p in result.photos}
+            print(f"seed {seed} {cname:5s}: flagged {flagged} (perturbed {bad}); extra: "
+                  f"{[(n, verdicts[n]) for n in sorted(set(flagged) - set(bad))]}; outliers {result.outliers}; "
+                  f"max good RMS ratio {t['ratio'][-1]:.2f}")
+    for cname, t in totals.items():
+        print(f"{cname:5s}: exactly the perturbed flagged in {t['exact']}/{len(t['ratio'])} runs; "
+              f"{t['extra']} good photos flagged, {t['missed']} perturbed missed, {t['outliers']} "
+              f"good points called outliers; median of the max good-RMS ratio "
+              f"{np.nanmedian(t['ratio']):.2f} (worst {np.nanmax(t['ratio']):.2f})")
+    cpu1 = resource.getrusage(resource.RUSAGE_SELF)
+    print(f"cpu {cpu1.ru_utime + cpu1.ru_stime - cpu0.ru_utime - cpu0.ru_stime:.1f} s, "
+          f"wall {time.perf_counter() - wall0:.1f} s")
+
+
+if __name__ == "__main__":
+    main()
