@@ -12,7 +12,7 @@ import typing
 
 from pydantic import ValidationError
 
-from ..config.options import CalibrateOptions, CameraModelName
+from ..config.options import CalibrateModelName, CalibrateOptions
 from ..errors import FrontexError
 
 
@@ -24,7 +24,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("-o", "--output", required=True, metavar="OUT_DIR",
                         help="folder for the COLMAP model (cameras/images/points3D.bin) and "
                              "calibration.json")
-    parser.add_argument("--camera-model", choices=("auto", *typing.get_args(CameraModelName)),
+    parser.add_argument("--camera-model", choices=typing.get_args(CalibrateModelName),
                         default=defaults.camera_model,
                         help="COLMAP camera model to fit (default %(default)s: per photo or shared "
                              "camera the richest of PINHOLE, SIMPLE_RADIAL (>= 8 points), OPENCV "

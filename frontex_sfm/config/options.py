@@ -16,12 +16,15 @@ class _Options(BaseModel):
 
 
 CameraModelName = Literal["SIMPLE_PINHOLE", "PINHOLE", "SIMPLE_RADIAL", "RADIAL", "OPENCV", "FULL_OPENCV"]
+#: What ``calibrate.camera_model`` accepts: a COLMAP model, or "auto" (chosen per photo).
+CalibrateModelName = Literal["SIMPLE_PINHOLE", "PINHOLE", "SIMPLE_RADIAL", "RADIAL", "OPENCV",
+                             "FULL_OPENCV", "auto"]
 
 
 class CalibrateOptions(_Options):
     """Camera calibration from 2D-3D control points (normalised DLT, then Levenberg-Marquardt)."""
 
-    camera_model: Union[Literal["auto"], CameraModelName] = Field(
+    camera_model: CalibrateModelName = Field(
         "auto", description="COLMAP camera model fitted in the refinement (zero skew); auto: per "
                             "photo (or shared camera) the richest of PINHOLE, SIMPLE_RADIAL (8+ "
                             "points), OPENCV (12+ well-spread points) that predicts left-out points best")
