@@ -7,7 +7,8 @@ building, three physical cameras (two with lens distortion), 6-18 marks per phot
 noise, small COLMAP pose noise. Cases: unperturbed; 1 perturbed photo (focal +10 %); 2 (and rotation 3 deg); 3
 (and principal point 60 px), the perturbed photos drawn per seed. Per case and seed it prints the photos
 flagged (suspicious or failed) against the perturbed ones, the good control points called
-outliers, and the largest ratio of a good photo's RMS to its RMS in the unperturbed run.
+outliers, the largest ratio of a good photo's RMS to its RMS in the unperturbed run, and the
+pooled ratio (sqrt of mean RMS^2 over the good photos, perturbed over unperturbed).
 """
 
 from __future__ import annotations
@@ -43,7 +44,8 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, default=8)
     args = parser.parse_args()
     cpu0, wall0 = resource.getrusage(resource.RUSAGE_SELF), time.perf_counter()
-    totals = {c: {"exact": 0, "extra": 0, "missed": 0, "outliers": 0, "ratio": []} for c in cases(0)}
+    totals = {c: {"exact": 0, "extra": 0, "missed": 0, "outliers": 0, "ratio": [], "pooled": []}
+              for c in cases(0)}
     for seed in range(args.seeds):
         try:
             _, base = run(seed, {})
@@ -67,15 +69,20 @@ def main() -> None:
             t["missed"] += len(set(bad) - set(flagged))
             t["outliers"] += len(result.outliers)
             t["ratio"].append(max(good_ratio) if good_ratio else np.nan)
+            good = [p for p in result.photos if p.name not in scene.faulty and p.figures.get("rms_px")
+                    and base_rms.get(p.name)]
+            t["pooled"].append(float(np.sqrt(np.mean([p.figures["rms_px"] ** 2 for p in good])
+                                             / np.mean([base_rms[p.name] ** 2 for p in good]))))
             verdicts = {p.name: p.verdict for p in result.photos}
             print(f"seed {seed} {cname:5s}: flagged {flagged} (perturbed {bad}); extra: "
                   f"{[(n, verdicts[n]) for n in sorted(set(flagged) - set(bad))]}; outliers {result.outliers}; "
-                  f"max good RMS ratio {t['ratio'][-1]:.2f}")
+                  f"max good RMS ratio {t['ratio'][-1]:.2f}, pooled {t['pooled'][-1]:.2f}")
     for cname, t in totals.items():
         print(f"{cname:5s}: exactly the perturbed flagged in {t['exact']}/{len(t['ratio'])} runs; "
               f"{t['extra']} good photos flagged, {t['missed']} perturbed missed, {t['outliers']} "
               f"good points called outliers; median of the max good-RMS ratio "
-              f"{np.nanmedian(t['ratio']):.2f} (worst {np.nanmax(t['ratio']):.2f})")
+              f"{np.nanmedian(t['ratio']):.2f} (worst {np.nanmax(t['ratio']):.2f}); pooled ratio median "
+              f"{np.median(t['pooled']):.2f} (worst {max(t['pooled']):.2f})")
     cpu1 = resource.getrusage(resource.RUSAGE_SELF)
     print(f"cpu {cpu1.ru_utime + cpu1.ru_stime - cpu0.ru_utime - cpu0.ru_stime:.1f} s, "
           f"wall {time.perf_counter() - wall0:.1f} s")

@@ -58,7 +58,7 @@ def test_good_photos_agree_with_their_dlt_within_noise(faulty):
     assert len(good) == 7
     for p in good:
         f = p.figures
-        assert f["rms_px"] < 3.0
+        assert f["rms_px"] < 4.0   # out of sample: the photo is not in the frame that judges it
         assert abs(f["focal_diff_pct"]) < 1.5 and f["rotation_diff_deg"] < 0.75
         assert f["dlt_rms_px"] < 1.0                       # 0.5 px click noise per axis
 

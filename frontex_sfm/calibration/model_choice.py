@@ -15,8 +15,11 @@ an information criterion (AIC/BIC) because those need the click noise's distribu
 parameters, while the LOO error measures what matters for texturing directly (where a point not
 clicked lands) and sees the points' layout (bunched points leave distortion undetermined).
 
-A richer candidate replaces a simpler one only when its LOO RMS is lower by ``MARGIN``: a 2%
-better prediction from 4 more unknowns is noise.
+The LOO error alone is not parsimonious enough (asymptotically it behaves like AIC): on photos of
+a true pinhole camera (8-30 points, 0.4 px noise, 120 cases) it picked SIMPLE_RADIAL or OPENCV in
+16% of them. A richer candidate therefore replaces a simpler one only when its LOO RMS is lower by
+``MARGIN`` (15%: 5% of such false picks, none of them OPENCV; the accuracy on the distorted
+survey scene of issue 10 is the same for margins 0-20%).
 """
 
 from __future__ import annotations
@@ -30,7 +33,7 @@ from scipy.spatial import ConvexHull, QhullError
 AUTO_LADDER = ("PINHOLE", "SIMPLE_RADIAL", "OPENCV")
 
 #: Relative improvement of the LOO RMS a richer candidate needs to be chosen.
-MARGIN = 0.05
+MARGIN = 0.15
 
 #: "Well spread" for OPENCV: the points' convex hull covers at least this share of the image and
 #: every quadrant (about the image centre) holds at least one point. Two radial and two

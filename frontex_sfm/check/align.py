@@ -70,6 +70,49 @@ def check_geometry(points: np.ndarray, ids: list[str], where: str) -> None:
             "is undetermined. Add control points off that line and mark them in two or more photos.")
 
 
+def _offset(points: np.ndarray) -> np.ndarray:
+    """A translation that moves the centred points off the plane through the origin: their
+    centroid is removed and they are shifted along their plane's normal by their extent.
+
+    pycolmap's similarity estimator refuses point sets whose raw 3 x N coordinate matrix has rank
+    below 3 (COLMAP checks the rank without centring), i.e. any set on a plane through the
+    origin: 3 points, or control points all on the ground z = 0. The least-squares similarity
+    (Umeyama) is translation-equivariant, so shifting both sets and shifting the result back
+    gives exactly the same transform.
+    """
+    centred = points - points.mean(axis=0)
+    _, sv, vt = np.linalg.svd(centred, full_matrices=False)
+    extent = float(sv[0] / np.sqrt(max(len(points), 1))) or 1.0
+    return vt[-1] * extent - points.mean(axis=0)
+
+
+def _shifted(sim3: pycolmap.Sim3d, a: np.ndarray, b: np.ndarray) -> pycolmap.Sim3d:
+    """The transform T with T(x) = sim3(x + a) - b, i.e. of the unshifted sets."""
+    R = np.asarray(sim3.rotation.matrix(), dtype=np.float64)
+    t = float(sim3.scale) * R @ a + np.asarray(sim3.translation, dtype=np.float64) - b
+    return pycolmap.Sim3d(float(sim3.scale), sim3.rotation, t)
+
+
+def estimate_sim3d(src: np.ndarray, tgt: np.ndarray) -> pycolmap.Sim3d | None:
+    """Least-squares tgt ~ s R src + t (pycolmap's Umeyama), for any non-collinear set of 3 or
+    more points (see :func:`_offset`); None when pycolmap finds none."""
+    a, b = _offset(src), _offset(tgt)
+    found = pycolmap.estimate_sim3d(np.ascontiguousarray(src + a), np.ascontiguousarray(tgt + b))
+    return None if found is None else _shifted(found, a, b)
+
+
+def estimate_sim3d_robust(src: np.ndarray, tgt: np.ndarray, options: pycolmap.RANSACOptions):
+    """pycolmap's LO-RANSAC similarity on shifted sets (see :func:`_offset`); the result's
+    ``tgt_from_src`` is that of the unshifted sets. None when nothing was found."""
+    a, b = _offset(src), _offset(tgt)
+    found = pycolmap.estimate_sim3d_robust(np.ascontiguousarray(src + a), np.ascontiguousarray(tgt + b), options)
+    if found is None:
+        return None
+    found = dict(found)
+    found["tgt_from_src"] = _shifted(found["tgt_from_src"], a, b)
+    return found
+
+
 def _apply(sim3: pycolmap.Sim3d, points: np.ndarray) -> np.ndarray:
     return np.asarray(sim3 * np.ascontiguousarray(points, dtype=np.float64), dtype=np.float64).reshape(-1, 3)
 
@@ -101,13 +144,13 @@ def fit_similarity(src: np.ndarray, tgt: np.ndarray, ids: list[str], *, outlier_
     if n >= 4:
         options = pycolmap.RANSACOptions(max_error=max_error, random_seed=seed, min_inlier_ratio=0.25,
                                          confidence=0.99999, min_num_trials=200, max_num_trials=20000)
-        found = pycolmap.estimate_sim3d_robust(src, tgt, options)
+        found = estimate_sim3d_robust(src, tgt, options)
         if found is not None and int(found["num_inliers"]) >= 3:
             mask = np.asarray(found["inlier_mask"], dtype=bool)
             if collinearity_ratio(tgt[mask]) >= COLLINEAR_RATIO:
                 sim3, inlier = found["tgt_from_src"], mask
     if sim3 is None:
-        sim3 = pycolmap.estimate_sim3d(src, tgt)
+        sim3 = estimate_sim3d(src, tgt)
         if sim3 is None:
             raise FrontexError(f"{where}: no similarity transform fits the control points "
                                f"({', '.join(ids)}). Check the coordinates and the marks.")
@@ -115,7 +158,7 @@ def fit_similarity(src: np.ndarray, tgt: np.ndarray, ids: list[str], *, outlier_
     floor = outlier_floor * extent
     threshold, median = np.inf, 0.0
     for _ in range(20):  # refit on the inliers until the inlier set stops changing
-        refit = pycolmap.estimate_sim3d(src[inlier], tgt[inlier])
+        refit = estimate_sim3d(src[inlier], tgt[inlier])
         if refit is not None:
             sim3 = refit
         residuals = np.linalg.norm(_apply(sim3, src) - tgt, axis=1)

@@ -1,10 +1,14 @@
 """``check()``: COLMAP cameras against surveyed control points, and the alignment to their frame.
 
-Steps: triangulate the control points with the COLMAP cameras -> robust similarity fit to their
-known coordinates (control_from_colmap) -> every marked photo checked against its marks in the
-control frame (reprojection, and its own DLT when it has enough marks). When a photo fails, the
-triangulation and the fit are redone once without the failed photos (a bad camera should not pull
-the frame that judges the others) and the photos are checked again.
+Steps: the control frame of the photos (frame.py: triangulation of the control points with the
+COLMAP cameras, robust similarity control_from_colmap, refined on the reprojection of the known
+points, outlier points) -> every marked photo checked against its marks in the control frame
+(reprojection, and its own DLT when it has enough marks; compare.py).
+
+One bad photo must not spoil the verdict on the others, so each photo is judged against a frame
+fitted WITHOUT it (leave-one-out), and the photos that fail are dropped from every frame and all
+photos judged again, until the failed set stops changing (at most MAX_ROUNDS rounds). A failed
+photo is judged against the frame of the photos that did not fail.
 """
 
 from __future__ import annotations
@@ -26,9 +30,9 @@ from ..cameras.view import View
 from ..config.options import CheckOptions
 from ..errors import FrontexError
 from ..progress import log
-from .align import Alignment, fit_similarity
+from .align import Alignment
 from .compare import PhotoCheck, judge_photo, measure_photo, reference_sigma
-from .triangulate import Observations, Triangulation, triangulate_control_points
+from .frame import fit_frame
 
 
 @dataclass
@@ -188,36 +192,34 @@ def _match_names(marks: dict[str, dict], views: list[View], source: str,
     return matched, unmatched
 
 
-def _run_pass(views: list[View], exclude: set[str], point_ids: list[str], points: dict[str, np.ndarray],
-              marks: dict[str, dict], options: CheckOptions, source: str
-              ) -> tuple[Triangulation, Alignment, list[str], list[PhotoCheck]]:
-    """Triangulate (without the excluded photos), align, check every marked photo."""
-    obs = Observations.from_marks(point_ids, [v for v in views if v.name not in exclude], marks)
-    tri = triangulate_control_points(obs, max_error_px=options.triangulation_max_error_px)
-    usable = [i for i, p in enumerate(point_ids) if tri.ok[i]]
-    ids = [point_ids[i] for i in usable]
-    not_tri = [f"{p} ({s})" for p, s in zip(point_ids, tri.status) if s != "ok"]
-    if len(usable) < 3:
-        detail = "; ".join(not_tri[:12]) + (" ..." if len(not_tri) > 12 else "")
-        raise FrontexError(
-            f"{source}: only {len(usable)} control point(s) could be triangulated with the COLMAP "
-            f"cameras{' (' + ', '.join(ids) + ')' if ids else ''}; the alignment needs at least 3, not "
-            f"on one line. Not triangulated: {detail}. Mark each control point in two or more "
-            "registered photos taken from different places.")
-    if not_tri:
-        log.info("control points not triangulated: %s", "; ".join(not_tri))
-    alignment = fit_similarity(tri.X[usable], np.stack([points[p] for p in ids]) if ids else np.zeros((0, 3)),
-                               ids, outlier_threshold=options.outlier_threshold,
-                               outlier_floor=options.outlier_floor,
-                               ransac_max_error=options.alignment_ransac_max_error, where=source)
-    outliers = {ids[k]: f"alignment outlier ({alignment.residuals[k]:.3g} control units off)"
-                for k in np.flatnonzero(alignment.outlier)}
-    measured = [measure_photo(view.name, view.camera, alignment.sim3.transform_camera_world(view.cam_from_world),
-                              marks[view.name], points, options, exclude=outliers)
-                for view in views if view.name in marks]
+#: Rounds of "judge every photo against a frame without it and without the failed photos".
+MAX_ROUNDS = 5
+
+
+def _judge_all(views: list[View], failed: set[str], point_ids: list[str], points: dict[str, np.ndarray],
+               marks: dict[str, dict], options: CheckOptions, source: str):
+    """One round: the frame of the photos not failed, then every marked photo judged against a
+    frame fitted without it (leave-one-out; a failed photo against the frame of the others)."""
+    good = [v for v in views if v.name not in failed]
+    base = fit_frame(good, point_ids, points, marks, options, source)
+    measured = []
+    for view in views:
+        if view.name not in marks:
+            continue
+        frame = base
+        if view.name not in failed:
+            others = [v for v in good if v.name != view.name]
+            try:
+                frame = fit_frame(others, point_ids, points, marks, options, source, start=base.sim3)
+            except FrontexError as exc:
+                log.info("%s: no frame without this photo (%s); judged against the frame it is in",
+                         view.name, exc)
+        m = measure_photo(view.name, view.camera, frame.sim3.transform_camera_world(view.cam_from_world),
+                          marks[view.name], points, options, exclude=frame.outliers)
+        m.figures["frame_photos"] = len(frame.photos)
+        measured.append(m)
     sigma = reference_sigma(measured, options)
-    photos = [judge_photo(m, options, sigma) for m in measured]
-    return tri, alignment, ids, photos
+    return base, [judge_photo(m, options, sigma) for m in measured]
 
 
 def check(
@@ -256,18 +258,22 @@ def check(
     marks, unmatched = _match_names(marks, views, source, colmap_source)
     point_ids = sorted({p for m in marks.values() for p in m if p in points} | set(points))
 
+    # Judge, drop the failed photos from the frames, judge again, until the failed set settles: a
+    # failed photo then takes no part in the frame that judges any other photo.
     exclude: set[str] = set()
-    tri, alignment, ids, photos = _run_pass(views, exclude, point_ids, points, marks, options, source)
-    failed = {p.name for p in photos if p.verdict == "failed"}
-    if failed:
-        # Redo the frame without the failed photos, so they do not bias the verdict on the others.
-        try:
-            second = _run_pass(views, failed, point_ids, points, marks, options, source)
-        except FrontexError as exc:
-            log.info("second pass without the failed photos not possible (%s); keeping the first", exc)
-        else:
-            exclude = failed
-            tri, alignment, ids, photos = second
+    n_marked = sum(v.name in marks for v in views)
+    for round_ in range(MAX_ROUNDS):
+        base, photos = _judge_all(views, exclude, point_ids, points, marks, options, source)
+        failed = {p.name for p in photos if p.verdict == "failed"}
+        # Stop when settled, or when every photo failed (nothing left to fit a frame to).
+        if failed == exclude or len(failed) >= n_marked or round_ == MAX_ROUNDS - 1:
+            break
+        exclude = failed
+    tri, alignment, ids = base.tri, base.alignment, base.ids
+    if len(ids) == 3:
+        log.warning("%s: only 3 control points are triangulated (%s): the alignment fits them without "
+                    "redundancy, so nothing checks it (a mistyped coordinate or a mis-clicked mark "
+                    "cannot be found). Add control points for a checked alignment.", source, ", ".join(ids))
 
     index = {p: k for k, p in enumerate(ids)}
     aligned_all = np.asarray(alignment.sim3 * np.ascontiguousarray(np.nan_to_num(tri.X)), dtype=np.float64)

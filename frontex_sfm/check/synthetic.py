@@ -199,13 +199,17 @@ def make_survey_check_scene(
                               rotation_noise_deg=rotation_noise_deg, centre_noise_m=centre_noise_m,
                               wrong_focal=wrong_focal or {}, wrong_rotation=wrong_rotation or {},
                               wrong_principal_point=wrong_principal_point or {}, mistype=None,
-                              n_sparse_points=n_sparse_points)
+                              n_sparse_points=n_sparse_points, fault_rng=np.random.default_rng([seed, 2]))
 
 
 def _with_colmap_model(rng, true_views, true_points, marks, *, rotation_noise_deg, centre_noise_m,
                        wrong_focal, wrong_rotation, wrong_principal_point, mistype,
-                       n_sparse_points) -> CheckScene:
-    """The COLMAP model of the true views in a random frame, with pose noise and the faults."""
+                       n_sparse_points, fault_rng=None) -> CheckScene:
+    """The COLMAP model of the true views in a random frame, with pose noise and the faults.
+
+    ``fault_rng`` draws the faults' directions; with it the pose noise is the same whatever the
+    faults (a faulty scene differs from the clean one by its faults only); None: ``rng``."""
+    fault_rng = rng if fault_rng is None else fault_rng
     width, height = true_views[0].width, true_views[0].height
 
     colmap_from_control = random_similarity(rng)
@@ -223,7 +227,7 @@ def _with_colmap_model(rng, true_views, true_points, marks, *, rotation_noise_de
         R = _small_rotation(rng, rotation_noise_deg) @ R
         centre = centre + colmap_from_control.scale * centre_noise_m * rng.standard_normal(3)
         if k in wrong_rotation:
-            axis = rng.standard_normal(3)
+            axis = fault_rng.standard_normal(3)
             R = Rotation.from_rotvec(np.deg2rad(wrong_rotation[k]) * axis / np.linalg.norm(axis)).as_matrix() @ R
             faulty[view.name] = f"rotation off by {wrong_rotation[k]:g} deg"
         params = np.array(view.camera.params, dtype=np.float64)
@@ -232,7 +236,7 @@ def _with_colmap_model(rng, true_views, true_points, marks, *, rotation_noise_de
                 params[idx] *= wrong_focal[k]
             faulty[view.name] = f"focal length x{wrong_focal[k]:g}"
         if k in wrong_principal_point:
-            angle = rng.uniform(0.0, 2.0 * np.pi)
+            angle = fault_rng.uniform(0.0, 2.0 * np.pi)
             idx = list(view.camera.principal_point_idxs())
             params[idx] += wrong_principal_point[k] * np.array([np.cos(angle), np.sin(angle)])
             faulty[view.name] = f"principal point off by {wrong_principal_point[k]:g} px"
