@@ -187,3 +187,60 @@ def test_cli_exit_1_when_a_photo_fails_and_2_with_strict(tmp_path):
     proc = subprocess.run([str(FRONTEX), "calibrate", str(SAMPLE / "house.csv"), "-o", str(out),
                            "--outlier-threshold", "-1"], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2 and "Traceback" not in proc.stderr
+
+
+def _survey_files(tmp_path, absolute: bool):
+    """The survey's clicks as a YAML file in tmp_path/job, photos named images/IMG_xxx.jpg
+    (absolute paths when asked), no image files (sizes given)."""
+    from frontex_sfm.calibration.synthetic import survey_scene
+
+    scene = survey_scene(1)
+    job = tmp_path / "job"
+    job.mkdir()
+    lines = ["points:"] + [f"  {k}: {[float(c) for c in v]}" for k, v in scene.points.items()] + ["photos:"]
+    for name, marks in scene.marks.items():
+        image = str(job / "images" / name) if absolute else f"images/{name}"
+        lines += [f"  - image: {image}", "    width: 1600", "    height: 1200", "    points:"]
+        lines += [f"      {k}: [{float(u)!r}, {float(v)!r}]" for k, (u, v) in marks.items()]
+    path = job / "points.yaml"
+    path.write_text("\n".join(lines) + "\n")
+    return scene, path
+
+
+@pytest.mark.parametrize("absolute", [False, True])
+def test_image_names_are_relative_to_the_images_folder(tmp_path, absolute):
+    scene, path = _survey_files(tmp_path, absolute)
+    images = tmp_path / "job" / "images"
+    # default: the file's folder when the photos are inside it (names as written), else the
+    # photos' common folder
+    result = calibrate(path, output_dir=tmp_path / "a")
+    expected_root = images if absolute else tmp_path / "job"
+    prefix = "" if absolute else "images/"
+    assert result.image_root == expected_root
+    rec = pycolmap.Reconstruction(str(tmp_path / "a"))
+    assert sorted(im.name for im in rec.images.values()) == sorted(prefix + n for n in scene.marks)
+    data = json.loads((tmp_path / "a" / "calibration.json").read_text())
+    assert data["images"] == str(expected_root)
+    assert all(p["name_in_file"].endswith(p["name"]) for p in data["photos"])
+    # --images: names relative to it
+    result = calibrate(path, images=images)
+    assert sorted(p.name for p in result.photos) == sorted(scene.marks)
+    assert all(p.view.image_path == images / p.name for p in result.photos)
+    # a photo outside --images is refused, naming it and the folder
+    with pytest.raises(FrontexError, match="not inside the images folder") as err:
+        calibrate(path, images=tmp_path / "elsewhere")
+    assert "IMG_001.jpg" in str(err.value) and str(tmp_path / "elsewhere") in str(err.value)
+
+
+def test_texturing_finds_the_photos_in_the_recorded_images_folder(tmp_path, monkeypatch):
+    from frontex_sfm.scene import _calibrate_output_views
+
+    _, path = _survey_files(tmp_path, True)
+    images = tmp_path / "job" / "images"
+    images.mkdir()
+    for i in range(1, 11):
+        (images / f"IMG_{i:03d}.jpg").write_bytes(b"")
+    calibrate(path, output_dir=tmp_path / "cams")
+    monkeypatch.chdir(tmp_path / "job")          # another working folder
+    views = _calibrate_output_views(tmp_path / "cams")
+    assert all(v.image_path == images / v.name for v in views) and len(views) >= 9

@@ -129,3 +129,32 @@ def test_photo_size_reads_the_image_header_or_says_what_to_do(tmp_path):
         with pytest.raises(InputFileError) as err:
             photo_size(photo)
         assert words in str(err.value) and photo.name in str(err.value) and "width" in str(err.value)
+
+
+def test_camera_key_and_column(tmp_path):
+    text = ("points:\n  A: [0, 0, 0]\nphotos:\n"
+            "  - image: a.jpg\n    camera: nikon_24\n    points: {A: [1, 2]}\n"
+            "  - image: b.jpg\n    camera: 7\n    points: {A: [1, 2]}\n"
+            "  - image: c.jpg\n    points: {A: [1, 2]}\n")
+    a, b, c = load_correspondences(_write(tmp_path, "c.yaml", text)).photos
+    assert (a.camera, b.camera, c.camera) == ("nikon_24", "7", None)
+    csv = ("photo,point_id,X,Y,Z,u,v,camera,width,height\n"
+           "a.jpg,A,0,0,0,1,2,nikon_24,640,480\n"
+           "a.jpg,B,1,0,0,3,4,,640,480\n"          # an empty cell: the photo's other rows say
+           "b.jpg,A,0,0,0,1,2,,640,480\n")
+    a, b = load_correspondences(_write(tmp_path, "c.csv", csv)).photos
+    assert (a.camera, b.camera, a.width) == ("nikon_24", None, 640)
+    only = load_correspondences(_write(tmp_path, "d.csv", "photo,point_id,X,Y,Z,u,v,camera\na.jpg,A,0,0,0,1,2,x\n"))
+    assert only.photos[0].camera == "x" and only.photos[0].width is None
+
+
+@pytest.mark.parametrize("name,text,line,words", [
+    ("c.yaml", "points:\n  A: [0, 0, 0]\nphotos:\n  - image: a.jpg\n    camera: [1, 2]\n    points: {A: [1, 2]}\n",
+     5, "camera of photo 'a.jpg' must be a name"),
+    ("c.csv", "photo,point_id,X,Y,Z,u,v,camera\na.jpg,A,0,0,0,1,2,x\na.jpg,B,0,1,0,1,2,y\n", 3,
+     "camera 'y' here but 'x'"),
+    ("c.csv", "photo,point_id,X,Y,Z,u,v,width\na.jpg,A,0,0,0,1,2,5\n", 1, "width,height"),
+    ("c.csv", "photo,point_id,X,Y,Z,u,v,lens\na.jpg,A,0,0,0,1,2,5\n", 1, "camera"),
+])
+def test_camera_errors_name_the_line(tmp_path, name, text, line, words):
+    _errors_name_the_line(tmp_path, name, text, line, words)

@@ -3,8 +3,9 @@
 COLMAP names images by their path relative to the image folder (``colmap gui --image_path``,
 ``image_undistorter``, and frontex's own ``--images`` all expect that), so a model written with
 absolute paths cannot be opened with the photos elsewhere. The folder is ``--images`` when given;
-by default the correspondence file's folder when every photo path in it is relative and stays
-inside it (the names are then the paths as written), else the photos' common folder. Paths are
+by default the correspondence file's folder when every photo path in it is written relative and
+stays inside it (the names are then the paths as written), else (absolute paths, ``../``) the
+photos' common folder. Paths are
 compared lexically (normalised, symlinks not followed): the photos need not exist when the file
 gives their sizes.
 """
@@ -51,7 +52,8 @@ def image_names(corr: Correspondences, images: str | Path | None = None) -> tupl
                 "(--images); a COLMAP image name is the photo's path relative to that folder. "
                 "Give the folder that holds all the photos (it may have sub-folders), or fix the "
                 "photo paths.")
-    elif all(_inside(path, folder) and path != folder for path in paths.values()):
+    elif all(not Path(name).expanduser().is_absolute() and _inside(path, folder) and path != folder
+             for name, path in paths.items()):
         root = folder
     else:
         root = Path(os.path.commonpath([str(p.parent) for p in paths.values()]))
