@@ -58,7 +58,7 @@ def test_good_photos_agree_with_their_dlt_within_noise(faulty):
     assert len(good) == 7
     for p in good:
         f = p.figures
-        assert f["rms_px"] < 4.0   # out of sample: the photo is not in the frame that judges it
+        assert f["rms_px"] < 3.0
         assert abs(f["focal_diff_pct"]) < 1.5 and f["rotation_diff_deg"] < 0.75
         assert f["dlt_rms_px"] < 1.0                       # 0.5 px click noise per axis
 
@@ -230,3 +230,36 @@ def test_top_level_api_is_callable():
     scene = make_check_scene(seed=18, model="PINHOLE", n_photos=5)
     result = frontex_sfm.check(scene.reconstruction, scene.correspondences())
     assert [p.verdict for p in result.photos] == ["ok"] * 5
+
+
+def _control_only(scene, keep):
+    scene.points = {k: v for k, v in scene.points.items() if k in keep}
+    for name in scene.marks:
+        scene.marks[name] = {k: v for k, v in scene.marks[name].items() if k in keep}
+    return scene
+
+
+def test_three_non_collinear_points_align_with_a_warning(caplog):
+    # P17, P19, P20: ground marks at z = 0, a plane through the origin, which pycolmap's own
+    # similarity estimator refuses ("no similarity transform fits" before).
+    scene = _control_only(make_check_scene(seed=3, model="SIMPLE_RADIAL"), ["P17", "P19", "P20"])
+    with caplog.at_level("WARNING", logger="frontex_sfm"):
+        result = check(scene.reconstruction, scene.correspondences())
+    assert abs(float(result.sim3.scale) / float(scene.colmap_from_control.inverse().scale) - 1) < 5e-3
+    assert all(p.verdict == "ok" for p in result.photos)
+    assert any("only 3 control points" in r.message and "nothing checks it" in r.message
+               for r in caplog.records)
+
+
+def test_one_control_point_names_the_file_and_the_fix(tmp_path, capsys):
+    scene = _control_only(make_check_scene(seed=16, model="PINHOLE", n_photos=6), ["P01"])
+    sparse = tmp_path / "sparse"
+    sparse.mkdir()
+    scene.reconstruction.write(str(sparse))
+    control = tmp_path / "control.yaml"
+    control.write_text(scene.control_yaml(), encoding="utf-8")
+    code = cli.main(["check", "--colmap", str(sparse), "--control", str(control), "-q"])
+    err = capsys.readouterr().err
+    assert code == 2 and "Traceback" not in err
+    assert str(control) in err and "1 control point(s) with known coordinates (P01)" in err
+    assert "at least 3" in err and "Add control points" in err and "Not triangulated: ." not in err

@@ -5,10 +5,14 @@ COLMAP cameras, robust similarity control_from_colmap, refined on the reprojecti
 points, outlier points) -> every marked photo checked against its marks in the control frame
 (reprojection, and its own DLT when it has enough marks; compare.py).
 
-One bad photo must not spoil the verdict on the others, so each photo is judged against a frame
-fitted WITHOUT it (leave-one-out), and the photos that fail are dropped from every frame and all
-photos judged again, until the failed set stops changing (at most MAX_ROUNDS rounds). A failed
-photo is judged against the frame of the photos that did not fail.
+One bad photo must not spoil the verdict on the others: the frame's fit is robust (a bad photo's
+marks weigh little), and the photos that fail are dropped from the frame and all photos judged
+again, until the failed set stops changing (at most MAX_ROUNDS rounds), so a failed photo takes
+no part in the frame that judges the others, and is itself judged against a frame made without
+it. With ``leave_one_out`` every photo is judged against a frame fitted without it (measured on
+the survey scene of issue 10, 40 scenes with 3 bad photos: a good photo's RMS stays within 20% of
+its RMS without bad photos in 27 scenes with the default, 8 with leave-one-out, 14 before: the
+out-of-sample figure moves with the frame's own noise, which grows as photos are left out).
 """
 
 from __future__ import annotations
@@ -48,6 +52,8 @@ class ControlPointResult:
         outlier: True when the alignment flags this point (mistyped coordinate or mis-clicked mark).
         n_views: rays used in the triangulation; n_marked: registered photos it is marked in.
         status: "ok" or why it was not triangulated.
+        reprojection_px: median distance (px) between its marks and its known position through
+            the aligned cameras of the final frame (None without known coordinates or marks).
     """
 
     id: str
@@ -59,6 +65,7 @@ class ControlPointResult:
     n_views: int
     n_marked: int
     status: str
+    reprojection_px: float | None = None
 
 
 @dataclass
@@ -192,14 +199,15 @@ def _match_names(marks: dict[str, dict], views: list[View], source: str,
     return matched, unmatched
 
 
-#: Rounds of "judge every photo against a frame without it and without the failed photos".
+#: Rounds of "leave the failed photos out of the frame, judge every photo again".
 MAX_ROUNDS = 5
 
 
 def _judge_all(views: list[View], failed: set[str], point_ids: list[str], points: dict[str, np.ndarray],
                marks: dict[str, dict], options: CheckOptions, source: str):
-    """One round: the frame of the photos not failed, then every marked photo judged against a
-    frame fitted without it (leave-one-out; a failed photo against the frame of the others)."""
+    """One round: the frame of the photos not failed; every marked photo judged against it (a
+    failed photo is not in it), or with ``options.leave_one_out`` against a frame fitted without
+    that photo."""
     good = [v for v in views if v.name not in failed]
     base = fit_frame(good, point_ids, points, marks, options, source)
     measured = []
@@ -207,7 +215,7 @@ def _judge_all(views: list[View], failed: set[str], point_ids: list[str], points
         if view.name not in marks:
             continue
         frame = base
-        if view.name not in failed:
+        if view.name not in failed and options.leave_one_out:
             others = [v for v in good if v.name != view.name]
             try:
                 frame = fit_frame(others, point_ids, points, marks, options, source, start=base.sim3)
@@ -284,8 +292,9 @@ def check(
             id=p, known=points.get(p), triangulated=tri.X[i].copy() if tri.ok[i] else None,
             aligned=aligned_all[i] if tri.ok[i] else None,
             residual=float(alignment.residuals[k]) if k is not None else None,
-            outlier=bool(alignment.outlier[k]) if k is not None else False,
-            n_views=int(tri.n_views[i]), n_marked=int(tri.n_marked[i]), status=tri.status[i]))
+            outlier=p in base.outliers,
+            n_views=int(tri.n_views[i]), n_marked=int(tri.n_marked[i]), status=tri.status[i],
+            reprojection_px=base.point_px.get(p)))
     unchecked = [v.name for v in views if v.name not in marks]
     result = CheckResult(
         sim3=alignment.sim3, points=results, photos=photos, unchecked=unchecked, unmatched=unmatched,

@@ -1,8 +1,8 @@
 """The control frame of a set of COLMAP photos: triangulation, similarity, outlier points.
 
-``fit_frame(views, ...)`` is what judges a photo: the frame is fitted WITHOUT that photo (and
-without photos already failed), so a bad camera cannot pull the frame that judges it, nor the
-frames that judge the others (api.py).
+``fit_frame(views, ...)`` is what judges the photos: fitted without the photos that failed (and,
+with ``leave_one_out``, without the photo it judges), so a bad camera cannot pull the frame that
+judges the others (api.py).
 
 1. The control points are triangulated with the photos' cameras (triangulate.py: rays through
    the full camera model; a ray that disagrees with a point's others is dropped).

@@ -73,7 +73,7 @@ def result_to_json(result: "CheckResult") -> dict[str, Any]:
         "points": [{
             "id": p.id, "status": p.status, "n_marked": p.n_marked, "n_views": p.n_views,
             "known": _vec(p.known), "triangulated_colmap": _vec(p.triangulated), "aligned": _vec(p.aligned),
-            "residual": _num(p.residual), "outlier": p.outlier,
+            "residual": _num(p.residual), "outlier": p.outlier, "reprojection_px": _num(p.reprojection_px),
         } for p in result.points],
         "photos": [{
             "name": p.name, "verdict": p.verdict, "reasons": list(p.reasons), "notes": list(p.notes),

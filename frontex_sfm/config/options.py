@@ -97,6 +97,10 @@ class CheckOptions(_Options):
     dlt_significance: PositiveFloat = Field(
         5.0, description="a DLT difference counts only when it also exceeds this many standard "
                          "deviations of the DLT's own estimate (few or bunched marks: large ones)")
+    leave_one_out: bool = Field(
+        False, description="judge every photo against a control frame fitted without it (out of "
+                           "sample; one frame fit per photo). Default: the failed photos are left "
+                           "out of the frame and all photos judged again, until that settles")
     on_failed: Literal["skip", "stop"] = Field(
         "skip", description="texturing: leave failed photos out (skip) or stop the run (stop)")
     align_to_control: bool = Field(
