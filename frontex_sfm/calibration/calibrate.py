@@ -101,10 +101,20 @@ def calibrate(correspondences: str | Path | Correspondences, options: CalibrateO
     photos: list[PhotoCalibration] = []
     failed: list[PhotoFailure] = []
     sizes: dict[str, tuple[int, int]] = {}
+    size_errors: dict[str, FrontexError] = {}
+    for photo in correspondences.photos:
+        try:
+            sizes[photo.name] = photo_size(photo)
+        except FrontexError as exc:
+            size_errors[photo.name] = exc
+    # Checked before any fitting: photos of one camera must have one size.
+    groups = camera_groups(correspondences, options, sizes)
     total = len(correspondences.photos)
     for index, photo in enumerate(correspondences.photos, start=1):
         try:
-            width, height = sizes[photo.name] = photo_size(photo)
+            if photo.name in size_errors:
+                raise size_errors[photo.name]
+            width, height = sizes[photo.name]
             ids, X, uv = correspondences.arrays(photo)
             calib = calibrate_photo(X, uv, width, height, point_ids=ids, options=options,
                                     name=names[photo.name], image_path=root / names[photo.name],
@@ -118,7 +128,6 @@ def calibrate(correspondences: str | Path | Correspondences, options: CalibrateO
                  index, total, calib.name, calib.model, calib.num_points, calib.rms_px,
                  calib.linear_rms_px, calib.max_px)
         photos.append(calib)
-    groups = camera_groups(correspondences, options, sizes)
     photos, cameras, group_failures = refine_groups(photos, groups, correspondences, options)
     failed += group_failures
     order = {p.name: i for i, p in enumerate(correspondences.photos)}
