@@ -58,3 +58,19 @@ def test_leave_one_out_judges_every_photo_without_it():
     assert sorted(result.failed) == sorted(scene.faulty) and not result.outliers
     for p in result.photos:     # a good photo's frame: the 7 good photos but itself
         assert p.figures["frame_photos"] == (7 if p.name in scene.faulty else 6)
+
+
+def test_a_photo_whose_few_marks_defeat_its_own_dlt_is_not_suspicious(tmp_path):
+    """Seed 4 with 3 bad photos, through files (marks rounded to 0.01 px, coordinates to 1 mm):
+    IMG_010.jpg has 6 marks, from which the DLT puts points behind its camera. That says nothing
+    about the COLMAP camera (it reprojects the marks to ~1 px): a note, not "suspicious"."""
+    from frontex_sfm.cameras.correspondences import load_correspondences
+
+    scene = make_survey_check_scene(4, **_cases(4)["3 bad"])
+    control = tmp_path / "control.yaml"
+    control.write_text(scene.control_yaml(), encoding="utf-8")
+    result = check(scene.reconstruction, load_correspondences(control))
+    assert sorted(p.name for p in result.photos if p.verdict != "ok") == sorted(scene.faulty)
+    few = result.photo("IMG_010.jpg")
+    assert few.figures["n_used"] == 6 and few.figures["rms_px"] < 2.0
+    assert "DLT not usable" in few.figures.get("dlt_note", "") or few.notes

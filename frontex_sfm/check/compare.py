@@ -253,8 +253,14 @@ def _dlt(name: str, camera: pycolmap.Camera, colmap_view: View, X: np.ndarray, u
     params[list(calib.view.camera.principal_point_idxs())] -= offset
     dlt = make_view(name, model, int(camera.width), int(camera.height), params, calib.view.R, calib.view.t)
     pred, in_front = project_points(dlt, X)
+    if not np.all(in_front):
+        # The refined DLT camera has some of the photo's points behind it: with few marks the
+        # linear solution can flip; it says nothing about the COLMAP camera.
+        figures["dlt_note"] = (f"DLT not usable: {int(np.sum(~in_front))} of the {len(X)} marked points "
+                               "are behind its camera (too few or badly spread marks for a stable DLT)")
+        return None
     res = (pred - uv_und).ravel()
-    rms = float(np.sqrt(np.mean(np.sum((pred - uv_und) ** 2, axis=1)))) if np.all(in_front) else float("inf")
+    rms = float(np.sqrt(np.mean(np.sum((pred - uv_und) ** 2, axis=1))))
     dof = 2 * len(X) - (n_focal + 8)
     sigma = float(np.sqrt(np.sum(res ** 2) / dof)) if dof > 0 and np.isfinite(rms) else float("nan")
 
@@ -326,8 +332,13 @@ def judge_photo(m: PhotoMeasurement, options: CheckOptions, sigma_ref_px: float 
 
     d = m.dlt
     if d is not None and not d.rms_px <= options.reprojection_suspicious_px:
-        items.append((1, f"the photo's own DLT fits its marks to only {d.rms_px:.1f} px RMS: the marks or "
-                         "their coordinates disagree among themselves; DLT comparison not used"))
+        text = (f"the photo's own DLT fits its marks to only {d.rms_px:.1f} px RMS: the marks or "
+                "their coordinates disagree among themselves; DLT comparison not used")
+        if f["n_used"] < options.dlt_verdict_min_points:
+            # A DLT from 6-7 marks (1-3 redundant equations) can fail to fit them on its own.
+            notes.append(text + f" (only {f['n_used']} marks: not held against the photo)")
+        else:
+            items.append((1, text))
     elif d is not None:
         sigma = max(d.sigma_px if np.isfinite(d.sigma_px) else 0.0, sigma_ref_px or 0.0)
         z = {}
