@@ -54,7 +54,7 @@ def figures():
 
 def test_auto_model_is_more_accurate_than_pinhole_on_distorted_photos(figures):
     pinhole, auto = np.median(figures["pinhole"], axis=0), np.median(figures["auto"], axis=0)
-    # measured: PINHOLE 0.65 deg, 16.6 px, 0.71 %; auto 0.36 deg, 8.9 px, 0.32 % (the code before
+    # measured: PINHOLE 0.65 deg, 16.6 px, 0.71 %; auto 0.35 deg, 7.9 px, 0.36 % (the code before
     # auto, PINHOLE without the prior: 0.94 deg, 24 px, 0.80 %, and 2 scenes refused whole)
     assert auto[0] < 0.5 and auto[1] < 12.0 and auto[2] < 0.5
     assert pinhole[0] > 0.5 and pinhole[1] > 12.0          # the thresholds a pinhole-only fit fails
@@ -63,7 +63,7 @@ def test_auto_model_is_more_accurate_than_pinhole_on_distorted_photos(figures):
 
 def test_shared_cameras_are_more_accurate_than_per_photo_fits(figures):
     auto, shared = np.median(figures["auto"], axis=0), np.median(figures["shared"], axis=0)
-    # measured: 0.16 deg, 3.8 px, 0.12 %
+    # measured: 0.16 deg, 3.5 px, 0.15 %
     assert shared[0] < 0.25 and shared[1] < 6.0 and shared[2] < 0.25
     assert shared[0] < 0.6 * auto[0] and shared[1] < 0.6 * auto[1]
     assert np.percentile(figures["shared"][:, 0], 90) < 0.5

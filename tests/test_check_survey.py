@@ -47,8 +47,9 @@ def test_bad_photos_do_not_spoil_the_good_ones(seed):
         pooled = np.sqrt(np.mean([p.figures["rms_px"] ** 2 for p in good])
                          / np.mean([base_rms[p.name] ** 2 for p in good]))
         # The frame without the bad photos rests on 7-9 photos instead of 10: its own noise
-        # (pose noise 0.02 deg / 1 cm) moves a single photo's RMS by up to ~22 % (measured over
-        # 40 scenes); pooled over the good photos, the RMS stays within a few per cent.
+        # (pose noise 0.02 deg / 1 cm) moves a single good photo's RMS (a few marks, ~1 px) by
+        # 5-22 % in these scenes (over 12 scenes of the benchmark: median of the worst photo 12 %,
+        # worst 50 %); pooled over the good photos it stays within 3 % (every scene of 40).
         assert pooled < 1.2 and ratio.max() < 1.3, (ratio, pooled)
 
 
