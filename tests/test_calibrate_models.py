@@ -18,7 +18,7 @@ import pytest
 from frontex_sfm.calibration import calibrate, calibrate_photo
 from frontex_sfm.calibration.model_choice import loo_errors, spread
 from frontex_sfm.calibration.photo import all_errors
-from frontex_sfm.calibration.refine import PrincipalPointPrior, _Problem, refine_camera, so3_exp
+from frontex_sfm.calibration.refine import PrincipalPointPrior, refine_camera, so3_exp
 from frontex_sfm.calibration.shared import refine_shared
 from frontex_sfm.calibration.synthetic import random_camera, random_points, survey_scene
 from frontex_sfm.config.options import CalibrateOptions
