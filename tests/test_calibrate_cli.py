@@ -132,16 +132,28 @@ def _synthetic_yaml(tmp_path, *, n_second=12, planar=False, missing_size=False):
     ("planar", ["photo1.jpg", "one plane", "two planes", "p1_0"]),
     ("missing_size", ["photo1.jpg", "not found", "width"]),
 ])
-def test_bad_photo_is_named_and_nothing_is_written(tmp_path, kind, words):
+def test_bad_photo_is_named_and_the_others_are_written(tmp_path, kind, words):
     path = _synthetic_yaml(tmp_path, n_second=4 if kind == "few" else 12,
                            planar=kind == "planar", missing_size=kind == "missing_size")
+    # strict: all or nothing
     out = tmp_path / "out"
     with pytest.raises(FrontexError) as err:
-        calibrate(path, output_dir=out)
+        calibrate(path, output_dir=out, strict=True)
     for w in words:
         assert w in str(err.value), str(err.value)
     assert "photo0.jpg" not in str(err.value)
     assert not out.exists() and not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
+    # default: the good photo is written, the bad one listed with its reason
+    result = calibrate(path, output_dir=out)
+    assert [p.name for p in result.photos] == ["photo0.jpg"]
+    assert [f.name for f in result.failed] == ["photo1.jpg"]
+    for w in words:
+        assert w in result.failed[0].reason
+    rec = pycolmap.Reconstruction(str(out))
+    assert [im.name for im in rec.images.values()] == ["photo0.jpg"]
+    data = json.loads((out / "calibration.json").read_text())
+    assert [f["name"] for f in data["failed_photos"]] == ["photo1.jpg"]
+    assert "photo1.jpg" in result.table() and "not calibrated" in result.table()
 
 
 def test_cli_writes_a_model_pycolmap_loads(tmp_path):
@@ -159,15 +171,76 @@ def test_cli_writes_a_model_pycolmap_loads(tmp_path):
         assert np.allclose(np.asarray(cam.params), list(entry["camera"]["params"].values()), rtol=1e-15)
 
 
-def test_cli_error_exit_2_without_traceback(tmp_path):
+def test_cli_exit_1_when_a_photo_fails_and_2_with_strict(tmp_path):
     path = _synthetic_yaml(tmp_path, n_second=4)
     out = tmp_path / "cams"
-    proc = subprocess.run([str(FRONTEX), "calibrate", str(path), "-o", str(out), "--robust",
-                           "--camera-model", "SIMPLE_RADIAL"],
-                          capture_output=True, text=True, timeout=120)
+    args = [str(FRONTEX), "calibrate", str(path), "-o", str(out), "--robust", "--camera-model",
+            "PINHOLE"]
+    proc = subprocess.run(args + ["--strict"], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2
     assert "photo1.jpg" in proc.stderr and "Traceback" not in proc.stderr
     assert not out.exists()
+    proc = subprocess.run(args, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 1, proc.stderr
+    assert "photo1.jpg" in proc.stdout and "photo1.jpg" in proc.stderr and "Traceback" not in proc.stderr
+    assert [im.name for im in pycolmap.Reconstruction(str(out)).images.values()] == ["photo0.jpg"]
     proc = subprocess.run([str(FRONTEX), "calibrate", str(SAMPLE / "house.csv"), "-o", str(out),
                            "--outlier-threshold", "-1"], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2 and "Traceback" not in proc.stderr
+
+
+def _survey_files(tmp_path, absolute: bool):
+    """The survey's clicks as a YAML file in tmp_path/job, photos named images/IMG_xxx.jpg
+    (absolute paths when asked), no image files (sizes given)."""
+    from frontex_sfm.calibration.synthetic import survey_scene
+
+    scene = survey_scene(1)
+    job = tmp_path / "job"
+    job.mkdir()
+    lines = ["points:"] + [f"  {k}: {[float(c) for c in v]}" for k, v in scene.points.items()] + ["photos:"]
+    for name, marks in scene.marks.items():
+        image = str(job / "images" / name) if absolute else f"images/{name}"
+        lines += [f"  - image: {image}", "    width: 1600", "    height: 1200", "    points:"]
+        lines += [f"      {k}: [{float(u)!r}, {float(v)!r}]" for k, (u, v) in marks.items()]
+    path = job / "points.yaml"
+    path.write_text("\n".join(lines) + "\n")
+    return scene, path
+
+
+@pytest.mark.parametrize("absolute", [False, True])
+def test_image_names_are_relative_to_the_images_folder(tmp_path, absolute):
+    scene, path = _survey_files(tmp_path, absolute)
+    images = tmp_path / "job" / "images"
+    # default: the file's folder when the photos are inside it (names as written), else the
+    # photos' common folder
+    result = calibrate(path, output_dir=tmp_path / "a")
+    expected_root = images if absolute else tmp_path / "job"
+    prefix = "" if absolute else "images/"
+    assert result.image_root == expected_root
+    rec = pycolmap.Reconstruction(str(tmp_path / "a"))
+    assert sorted(im.name for im in rec.images.values()) == sorted(prefix + n for n in scene.marks)
+    data = json.loads((tmp_path / "a" / "calibration.json").read_text())
+    assert data["images"] == str(expected_root)
+    assert all(p["name_in_file"].endswith(p["name"]) for p in data["photos"])
+    # --images: names relative to it
+    result = calibrate(path, images=images)
+    assert sorted(p.name for p in result.photos) == sorted(scene.marks)
+    assert all(p.view.image_path == images / p.name for p in result.photos)
+    # a photo outside --images is refused, naming it and the folder
+    with pytest.raises(FrontexError, match="not inside the images folder") as err:
+        calibrate(path, images=tmp_path / "elsewhere")
+    assert "IMG_001.jpg" in str(err.value) and str(tmp_path / "elsewhere") in str(err.value)
+
+
+def test_texturing_finds_the_photos_in_the_recorded_images_folder(tmp_path, monkeypatch):
+    from frontex_sfm.scene import _calibrate_output_views
+
+    _, path = _survey_files(tmp_path, True)
+    images = tmp_path / "job" / "images"
+    images.mkdir()
+    for i in range(1, 11):
+        (images / f"IMG_{i:03d}.jpg").write_bytes(b"")
+    calibrate(path, output_dir=tmp_path / "cams")
+    monkeypatch.chdir(tmp_path / "job")          # another working folder
+    views = _calibrate_output_views(tmp_path / "cams")
+    assert all(v.image_path == images / v.name for v in views) and len(views) >= 9
