@@ -350,7 +350,8 @@ def test_texture_from_calibrate_output(pinhole_ws, tmp_path):
     shutil.copytree(ws / "images", tmp_path / "marks" / "photos")
     _correspondences(scene, tmp_path / "marks" / "house.yaml")
     # relative paths, as a user types them: calibrate records the photo paths relative to here
-    r = run_frontex("calibrate", "marks/house.yaml", "-o", "cameras", cwd=tmp_path)
+    # PINHOLE: the test compares the four pinhole parameters with the truth
+    r = run_frontex("calibrate", "marks/house.yaml", "-o", "cameras", "--camera-model", "PINHOLE", cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     calibration = json.loads((tmp_path / "cameras" / "calibration.json").read_text())
     assert len(calibration["photos"]) == len(scene.views)
