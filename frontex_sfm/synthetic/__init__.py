@@ -37,6 +37,7 @@ from .scenes import (
     demo_scene,
     look_at,
     occlusion_scene,
+    telephoto_scene,
 )
 from .texture_fields import FaceFrames, FacadeTexture, SolidTexture, TextureField, bake_atlas
 from .workspace import undistort_photo, write_colmap_workspace, write_scene_mesh
@@ -46,6 +47,6 @@ __all__ = [
     "SolidTexture", "SyntheticScene", "TextureField", "bake_atlas", "benchmark_scene", "relief_scene", "bilinear", "building_scene",
     "camera_rays", "cast_pixels", "curved_scene", "demo_scene", "look_at", "occlusion_scene",
     "pixel_samples", "psnr", "render_photo", "render_photos", "render_projective", "render_textured",
-    "render_truth", "sharpness", "ssim", "undistort_photo", "write_colmap_workspace",
+    "render_truth", "sharpness", "ssim", "telephoto_scene", "undistort_photo", "write_colmap_workspace",
     "write_scene_mesh",
 ]

@@ -456,3 +456,37 @@ def relief_scene(seed: int = 0, n_faces: int = 400_000, n_views: int = 10, width
 def demo_scene() -> SyntheticScene:
     """The sample scene of ``frontex demo``: :func:`building_scene` with 10 photos of 1280 x 960."""
     return building_scene(seed=0, n_views=10, width=1280, height=960)
+
+
+def telephoto_scene(seed: int = 0, n_views: int = 8, width: int = 800, height: int = 600,
+                    camera_model: str = "PINHOLE") -> SyntheticScene:
+    """:func:`building_scene` with two telephoto photos added to its ring of ``n_views``.
+
+    The two extra photos (views ``n_views`` and ``n_views + 1``, focal length 2.2 x width
+    instead of 1.0 x width, 24-26 m away) frame the upper south facade and the east facade, so
+    those faces' best photos see them at about twice the resolution (photo pixels per metre)
+    that the ring offers the others: one texel density for the whole model cannot match both.
+    info: 'telephoto_views' (indices), 'telephoto_faces' (faces whose centroid lies inside a
+    telephoto photo, seen from the front).
+    """
+    scene = building_scene(seed=seed, n_views=n_views, width=width, height=height, camera_model=camera_model)
+    rng = np.random.default_rng(seed + 1000)
+    centres = np.array([[-1.5, -26.0, 2.5], [25.0, 1.5, 2.5]])
+    targets = np.array([[-1.0, -4.0, 5.0], [6.25, 0.0, 4.0]])
+    tele = _views_on_ring(centres, targets, camera_model, width, height, 2.2 * width, rng)
+    for k, v in enumerate(tele):
+        index = n_views + k
+        tele[k] = make_view(f"photo_{index:03d}.png", v.camera.model.name, width, height,
+                            list(v.camera.params), v.R, v.t, image_id=index + 1, camera_id=2)
+    scene.views = scene.views + tele
+    scene.info["view_angle_deg"] = scene.view_angles()
+    scene.info["telephoto_views"] = [n_views, n_views + 1]
+    normals = scene.face_normals()
+    cen = scene.vertices[scene.faces].mean(axis=1)
+    seen = np.zeros(len(scene.faces), dtype=bool)
+    for v in tele:
+        uv, front = project_points(v, cen)
+        facing = np.einsum("ij,ij->i", v.center - cen, normals) > 0
+        seen |= front & facing & (uv[:, 0] > 0) & (uv[:, 0] < width) & (uv[:, 1] > 0) & (uv[:, 1] < height)
+    scene.info["telephoto_faces"] = np.flatnonzero(seen).astype(np.int64)
+    return scene
