@@ -7,9 +7,12 @@ Score of photo v for face f (``score`` option; each builds on the previous):
   half hidden scores low.
 * ``area_angle``: times ``cos(angle)`` between the face normal and the direction to the camera:
   foreshortening costs resolution across the tilt, which area alone undercounts.
-* ``area_angle_border`` (default): times ``min(1, d / margin)``, d the distance of the face's
-  centroid from the image border, margin 5 % of the photo's short side: lens distortion and
-  vignetting are worst there.
+* ``area_angle_border`` (default): times ``BORDER_FLOOR + (1 - BORDER_FLOOR) min(1, d / margin)``,
+  d the distance of the face's centroid from the image border (negative outside the image),
+  margin 5 % of the photo's short side: lens distortion and vignetting are worst there. The floor
+  keeps the score of a face that runs past the border positive: a photo near its border loses to
+  one that sees the face well, but is never dropped when it is the only one (baking paints the
+  texels it sees; the next candidate or the fill the rest).
 
 Photos seeing a face at more than ``acos(min_angle_cos)`` from its normal, or from behind, score 0.
 The K best photos of each face are kept (``ViewCandidates``), best first: the baking stage falls back
@@ -52,6 +55,7 @@ class ViewCandidates:
         return self.view[:, 0]
 
 
+BORDER_FLOOR = 0.05  # area_angle_border: the factor of a face whose centroid is at or past the border
 SMALL_FACE_PX = 64.0  # faces smaller than this in a photo are tested for visibility at their centroid only
 
 
@@ -133,7 +137,7 @@ def score_faces(
         margin = 0.05 * min(view.width, view.height)
         d_border = np.minimum(np.minimum(uv_c[:, 0], view.width - uv_c[:, 0]),
                               np.minimum(uv_c[:, 1], view.height - uv_c[:, 1]))
-        s = s * np.clip(np.nan_to_num(d_border) / margin, 0.0, 1.0)
+        s = s * (BORDER_FLOOR + (1.0 - BORDER_FLOOR) * np.clip(np.nan_to_num(d_border) / margin, 0.0, 1.0))
     out_score[cand] = s
     out_ppu[cand] = np.sqrt(area_px / np.maximum(areas[cand], 1e-300))
     return out_score, out_ppu
