@@ -18,8 +18,9 @@ from .mesh.clean import check_mesh, face_areas_normals
 from .outputs import check_output_dir, write_json_atomic, write_outputs
 from .progress import StageTimer, log
 from .scene import Scene, load_scene
-from .texturing.atlas import auto_texel_size, build_atlas
+from .texturing.atlas import build_atlas
 from .texturing.baking import bake
+from .texturing.density import plan_density
 from .texturing.seams import seam_steps
 from .texturing.view_selection import select_views
 from .texturing.visibility import RayCaster, render_depth
@@ -84,16 +85,16 @@ def texture(scene: Scene, options: TextureOptions | None = None, **overrides) ->
         candidates, correction, seams_report = seam_steps(views, depth_maps, vertices, faces, areas, candidates,
                                                           options)
     with timer.stage("atlas"):
-        if options.texel_size == "auto":
-            texel_size = auto_texel_size(areas, candidates.pixels_per_unit[:, 0],
-                                         options.max_page_size, options.max_pages)
-        else:
-            texel_size = float(options.texel_size)
-        atlas = build_atlas(vertices, faces, normals, areas, candidates.best, texel_size=texel_size,
+        density = plan_density(views, vertices, faces, normals, areas, candidates.best,
+                               texel_size=options.texel_size, max_page_size=options.max_page_size,
+                               max_pages=options.max_pages)
+        texel_size = density.texel_size
+        atlas = build_atlas(vertices, faces, normals, areas, candidates.best,
+                            texels_per_unit=density.texels_per_unit, texel_size=texel_size,
                             max_page_size=options.max_page_size, gutter=options.gutter,
                             strategy=options.chart_strategy, xatlas_max_faces=options.xatlas_max_faces)
-        log.info("atlas: %d charts on %d page(s) of %dx%d, %.4g units per texel (%s)", atlas.num_charts,
-                 len(atlas.page_sizes), *atlas.page_sizes[0], texel_size, atlas.strategy)
+        log.info("atlas: %d charts on %d page(s) of %dx%d, %.4g-%.4g units per texel (%s)", atlas.num_charts,
+                 len(atlas.page_sizes), *atlas.page_sizes[0], *density.texel_size_range, atlas.strategy)
     with timer.stage("baking"):
         blend = None
         if options.seam_blending:
@@ -103,7 +104,9 @@ def texture(scene: Scene, options: TextureOptions | None = None, **overrides) ->
                               rings=options.seam_blend_rings, depth_tolerance=options.depth_tolerance)
         baked = bake(vertices, faces, atlas, candidates, views, depth_maps,
                      depth_tolerance=options.depth_tolerance, strict=options.strict,
-                     correction=correction, blend=blend)
+                     correction=correction, blend=blend, min_angle_cos=options.min_angle_cos,
+                     threads=options.threads, unseen_fill=options.unseen_fill,
+                     unseen_colour=tuple(options.unseen_colour))
         if blend is not None:
             seams_report["seam_vertices_blended"] = blend.vertices_blended
             seams_report["seam_offset_mean"] = round(blend.mean_offset, 3)
@@ -123,6 +126,10 @@ def texture(scene: Scene, options: TextureOptions | None = None, **overrides) ->
         "texels_painted": baked.texels_painted,
         "texels_unseen": baked.texels_unseen,
         "texels_fallback": baked.texels_fallback,
+        "texels_silhouette": baked.texels_silhouette,
+        "texel_density": density.report(),
+        "unseen_area": round(baked.unseen_area, 6),
+        "unseen_share": round(baked.unseen_area / max(float(areas.sum()), 1e-300), 6),
         "texels_per_photo": {v.name: int(n) for v, n in zip(views, baked.texels_per_view)},
         "seconds": {k: round(s, 3) for k, s in timer.seconds.items()} | {"total": round(total, 3)},
         "view_per_face": _view_per_face(len(scene.faces), kept, candidates.best),
@@ -188,8 +195,26 @@ def summary_lines(report: dict) -> list[str]:
     return photos + [
         f"faces: {report['faces']} ({report['faces_textured']} textured, {report['faces_unseen']} seen by no photo)",
         f"atlas: {report['charts']} charts ({report['chart_strategy']}), {report['pages']} page(s) of "
-        f"{report['page_size'][0]}x{report['page_size'][1]}, texel size {report['texel_size']:.4g} units",
+        f"{report['page_size'][0]}x{report['page_size'][1]}, {_density_line(report)}",
         f"texels: {report['texels_painted']} painted, {report['texels_unseen']} seen by no photo (filled), "
-        f"{report['texels_fallback']} from a second-best photo where the best was hidden",
+        f"{report['texels_fallback']} from a second-best photo where the best does not see them"
+        + (f", {report['texels_silhouette']} seen only at silhouettes (filled)" if report.get("texels_silhouette") else ""),
+        f"unseen surface: {report['unseen_area']:.4g} units^2 ({100 * report['unseen_share']:.1f}% of the mesh)",
         f"time: {s['total']:.2f} s ({stages})",
     ]
+
+
+def _density_line(report: dict) -> str:
+    """The texel density part of the summary (per chart from the photos, or one fixed size)."""
+    d = report.get("texel_density")
+    if not d:
+        return f"texel size {report['texel_size']:.4g} units"
+    lo, hi = d["texel_size_range"]
+    if d["mode"] == "fixed":
+        line = f"texel size {report['texel_size']:.4g} units (fixed)"
+    else:
+        line = f"texel size {lo:.4g}-{hi:.4g} units per chart (median {report['texel_size']:.4g}, from each chart's photo)"
+    line += f", {100 * d['faces_at_full_resolution']:.0f}% of the seen faces at their photo's full resolution"
+    if d["capped"]:
+        line += f"; capped: all charts scaled by {d['cap_scale']:.3g} to fit the page limit"
+    return line

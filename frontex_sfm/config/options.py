@@ -6,7 +6,7 @@ errors (``extra="forbid"``) so a typo in a YAML file is caught.
 
 from __future__ import annotations
 
-from typing import Literal, Union
+from typing import Annotated, Literal, Union
 
 from pydantic import BaseModel, ConfigDict, Field, PositiveFloat, PositiveInt
 
@@ -101,8 +101,9 @@ class TextureOptions(_Options):
     """Visibility, view selection, atlas and baking."""
 
     texel_size: Union[Literal["auto"], PositiveFloat] = Field(
-        "auto", description='scene units per texel, or "auto": about the best photo\'s resolution '
-                            "on the faces, capped so the atlas fits max_pages pages")
+        "auto", description='scene units per texel, or "auto": each chart at the resolution its photo '
+                            "offers on its faces (all charts scaled down together when the atlas would "
+                            "not fit max_pages pages)")
     max_page_size: PositiveInt = Field(8192, description="largest atlas page side, texels")
     max_pages: PositiveInt = Field(4, description="with texel_size auto: at most this many pages")
     gutter: int = Field(4, ge=1, le=64, description="texels of padding around every chart, filled outward")
@@ -142,6 +143,12 @@ class TextureOptions(_Options):
     depth_tolerance: PositiveFloat = Field(
         0.01, description="a point is hidden when something is nearer than (1 - this) x its depth")
     strict: bool = Field(False, description="fail on a missing or unreadable photo instead of skipping it")
+    unseen_fill: Literal["smooth", "flat", "mark"] = Field(
+        "smooth", description="texels no photo sees: smooth (membrane fill from the chart's painted "
+                              "texels), flat (one colour per hole, the mean around it) or mark (unseen_colour)")
+    unseen_colour: list[Annotated[int, Field(ge=0, le=255)]] = Field(
+        default_factory=lambda: [255, 0, 255], min_length=3, max_length=3,
+        description="with unseen_fill mark: R G B (0-255) of the texels no photo sees")
     threads: Union[PositiveInt, None] = Field(
         None, description="worker threads for the stages that work per photo or per page; None: all "
                           "cores. The output is the same, byte for byte, for every value")

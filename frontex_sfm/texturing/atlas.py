@@ -1,4 +1,7 @@
-"""Atlas: charts of faces laid flat at one texel density, packed into pages.
+"""Atlas: charts of faces laid flat, each at its own texel density, packed into pages.
+
+Every face comes with its density (texels per scene unit, constant within a chart; chosen by
+density.py); a chart's texels are squares of ``1 / density`` scene units on its faces.
 
 Texel coordinates (used throughout baking): x to the right, y down, in texels from the
 top-left corner of a page; texel (i, j) covers [i, i+1) x [j, j+1), its centre is (i+0.5, j+0.5).
@@ -7,6 +10,8 @@ glTF uv = texel / page size.
 Strategies (``chart_strategy``):
 
 * ``xatlas``: xatlas computes charts and packs them (best charts; about 10 s per 80k faces).
+  Faces of each density go in as a mesh of their own, scaled by their density over the
+  reference density given to xatlas's packer, so xatlas's charts never mix densities.
 * ``front_planes``: for dense meshes. Faces sharing the chosen photo and a normal direction bin
   (26 directions, so normals in a chart stay within about 25 degrees of each other) form
   connected charts; each chart is laid flat on its own front plane (the plane of its mean
@@ -24,7 +29,6 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
 from ..errors import FrontexError
-from ..progress import log
 from .adjacency import face_adjacency
 
 PACKING_EFFICIENCY = 0.6  # fraction of a page charts fill, for sizing; measured 0.6-0.8
@@ -42,8 +46,10 @@ class Atlas:
         vertex_source: (V',) int64 mesh vertex behind each atlas vertex (split along chart seams).
         atlas_faces: (F, 3) int64 faces over the atlas vertices.
         chart_of_face: (F,) int64.
-        texel_size: scene units per texel.
+        texel_size: scene units per texel of the reference density (the area-weighted median
+            of the seen faces' charts).
         strategy: "xatlas" or "front_planes".
+        texels_per_unit: (F,) float64 density of each face's chart, texels per scene unit.
     """
 
     corner_texel: np.ndarray
@@ -54,6 +60,7 @@ class Atlas:
     chart_of_face: np.ndarray
     texel_size: float
     strategy: str
+    texels_per_unit: np.ndarray
 
     @property
     def num_charts(self) -> int:
@@ -67,48 +74,23 @@ class Atlas:
         return uv
 
 
-def auto_texel_size(areas: np.ndarray, best_ppu: np.ndarray, max_page_size: int, max_pages: int) -> float:
-    """Texel size (scene units) matching the best photos' resolution, capped to fit the pages.
-
-    Args:
-        areas: (F,) face areas, units^2. best_ppu: (F,) photo pixels per unit of each face's best
-            photo (0 for faces no photo sees).
-    """
-    seen = best_ppu > 0
-    if not seen.any():
-        raise FrontexError("No photo sees any face of the mesh, so no texel size can be chosen. "
-                           "Check that the mesh and the cameras are in the same frame (align them "
-                           "with control points: frontex check --write-aligned).")
-    order = np.argsort(best_ppu[seen], kind="stable")
-    cum = np.cumsum(areas[seen][order])
-    texels_per_unit = float(best_ppu[seen][order][np.searchsorted(cum, 0.5 * cum[-1])])
-    capacity = max_pages * float(max_page_size) ** 2 * PACKING_EFFICIENCY
-    charted = float(areas[seen].sum() + areas[~seen].sum() * UNSEEN_SCALE ** 2)
-    cap = np.sqrt(capacity / max(charted, 1e-300))
-    if texels_per_unit > cap:
-        log.info("texel size: photos resolve %.4g units/texel; capped to %.4g to fit %d page(s) of %d",
-                 1 / texels_per_unit, 1 / cap, max_pages, max_page_size)
-        texels_per_unit = cap
-    return 1.0 / texels_per_unit
-
-
 # ----------------------------------------------------------------------------------- xatlas
-def xatlas_charts(vertices: np.ndarray, faces: np.ndarray, texel_size: float, max_page_size: int,
-                  gutter: int, unseen: np.ndarray | None = None) -> Atlas:
-    """Charts and packing by xatlas at ``1 / texel_size`` texels per unit.
+def xatlas_charts(vertices: np.ndarray, faces: np.ndarray, texels_per_unit: np.ndarray, max_page_size: int,
+                  gutter: int, texel_size: float) -> Atlas:
+    """Charts and packing by xatlas, each face at its density ``texels_per_unit`` (F,).
 
-    Faces flagged ``unseen`` (F,) bool (no photo sees them) go in as a second xatlas mesh
-    scaled by UNSEEN_SCALE, so they take few texels; they are filled from their neighbours.
+    Faces of one density go in as one xatlas mesh scaled by ``density / reference`` (the packer
+    runs at the reference density ``1 / texel_size``), so each chart keeps its faces' density;
+    faces no photo sees come at a low density (density.py) and are filled from their neighbours.
     """
     import xatlas
 
-    unseen = np.zeros(len(faces), dtype=bool) if unseen is None else unseen
-    parts = [(np.flatnonzero(~unseen), 1.0), (np.flatnonzero(unseen), UNSEEN_SCALE)]
-    parts = [(idx, scale) for idx, scale in parts if len(idx)]
+    tpu = 1.0 / float(texel_size)
+    levels, level_of_face = np.unique(texels_per_unit, return_inverse=True)
+    parts = [(np.flatnonzero(level_of_face == k), float(levels[k] / tpu)) for k in range(len(levels))]
     areas = 0.5 * np.linalg.norm(np.cross(vertices[faces[:, 1]] - vertices[faces[:, 0]],
                                           vertices[faces[:, 2]] - vertices[faces[:, 0]]), axis=1)
-    tpu = 1.0 / texel_size
-    needed = sum(areas[idx].sum() * (tpu * scale) ** 2 for idx, scale in parts) / PACKING_EFFICIENCY
+    needed = float(np.sum(areas * texels_per_unit ** 2)) / PACKING_EFFICIENCY
     meshes = []
     centre = vertices.mean(axis=0)
     for idx, scale in parts:
@@ -153,7 +135,7 @@ def xatlas_charts(vertices: np.ndarray, faces: np.ndarray, texel_size: float, ma
         face_page[idx] = np.asarray(page_of_vertex, dtype=np.int64)[indices[:, 0]]
         chart = np.asarray(chart_of_vertex, dtype=np.int64)[indices[:, 0]]
         # Chart ids in xatlas restart per page and per mesh: make them global.
-        chart_key[idx] = (mesh_index * (atlas.atlas_count + 1) + face_page[idx]) * (chart.max() + 1) * 4 + chart
+        chart_key[idx] = (mesh_index * (atlas.atlas_count + 1) + face_page[idx]) * 2 ** 32 + chart
         sources.append(used[np.asarray(vmapping, dtype=np.int64)])
         n_vertices += len(vmapping)
     _, chart_global = np.unique(chart_key, return_inverse=True)
@@ -166,6 +148,7 @@ def xatlas_charts(vertices: np.ndarray, faces: np.ndarray, texel_size: float, ma
         chart_of_face=chart_global.astype(np.int64),
         texel_size=float(texel_size),
         strategy="xatlas",
+        texels_per_unit=np.asarray(texels_per_unit, dtype=np.float64),
     )
 
 
@@ -175,6 +158,14 @@ def _direction_bins() -> np.ndarray:
     d = np.array([(x, y, z) for x in (-1, 0, 1) for y in (-1, 0, 1) for z in (-1, 0, 1) if (x, y, z) != (0, 0, 0)],
                  dtype=np.float64)
     return d / np.linalg.norm(d, axis=1, keepdims=True)
+
+
+def proto_charts(faces: np.ndarray, normals: np.ndarray, label: np.ndarray) -> np.ndarray:
+    """(F,) int64 chart of connected faces with the same photo ``label`` (F,) and normal
+    direction bin (normals (F, 3)): the charts of front_planes, and the groups that share one
+    texel density (density.py)."""
+    bins = np.argmax(normals @ _direction_bins().T, axis=1)
+    return _connected_charts(faces, (label.astype(np.int64) + 1) * 32 + bins)
 
 
 def _connected_charts(faces: np.ndarray, group: np.ndarray) -> np.ndarray:
@@ -275,13 +266,12 @@ def shelf_pack(extent: np.ndarray, page_size: int, gutter: int) -> tuple[np.ndar
     return offset, page, p + 1
 
 
-def front_plane_charts(vertices, faces, normals, areas, label, texel_size, max_page_size, gutter) -> Atlas:
-    """Charts of connected faces with the same chosen photo and normal bin, on their front planes."""
-    bins = np.argmax(normals @ _direction_bins().T, axis=1)
-    group = (label.astype(np.int64) + 1) * 32 + bins
-    chart = _connected_charts(faces, group)
-    # Faces no photo sees (label -1, charts of their own) at UNSEEN_SCALE of the density.
-    tpu = np.where(label < 0, UNSEEN_SCALE, 1.0) / texel_size
+def front_plane_charts(vertices, faces, normals, areas, label, texels_per_unit, max_page_size, gutter,
+                       texel_size: float) -> Atlas:
+    """Charts of connected faces with the same chosen photo and normal bin, on their front planes,
+    each at its faces' density ``texels_per_unit`` (F,) (constant within such a chart)."""
+    chart = proto_charts(faces, normals, label)
+    tpu = np.asarray(texels_per_unit, dtype=np.float64)
     local = _flatten(vertices, faces, normals, areas, chart, tpu)
     limit = 0.5 * (max_page_size - 2 * gutter - 2)
     ext = _chart_extent(local, chart, int(chart.max()) + 1)
@@ -311,19 +301,24 @@ def front_plane_charts(vertices, faces, normals, areas, label, texel_size, max_p
         chart_of_face=chart,
         texel_size=float(texel_size),
         strategy="front_planes",
+        texels_per_unit=tpu,
     )
 
 
-def build_atlas(vertices, faces, normals, areas, label, *, texel_size: float, max_page_size: int,
-                gutter: int, strategy: str = "auto", xatlas_max_faces: int = 50000) -> Atlas:
+def build_atlas(vertices, faces, normals, areas, label, *, texels_per_unit: np.ndarray, texel_size: float,
+                max_page_size: int, gutter: int, strategy: str = "auto", xatlas_max_faces: int = 50000) -> Atlas:
     """Charts + packing with the chosen strategy (see module docstring).
 
     Args:
         vertices: (V, 3); faces: (F, 3) faces to texture; normals: (F, 3); areas: (F,);
         label: (F,) chosen photo per face (-1 none), used by front_planes.
+        texels_per_unit: (F,) density of every face (density.py: constant over the faces of
+            one :func:`proto_charts` group). texel_size: the reference texel size, for the record.
     """
+    texels_per_unit = np.asarray(texels_per_unit, dtype=np.float64)
     if strategy == "auto":
         strategy = "xatlas" if len(faces) <= xatlas_max_faces else "front_planes"
     if strategy == "xatlas":
-        return xatlas_charts(vertices, faces, texel_size, max_page_size, gutter, unseen=label < 0)
-    return front_plane_charts(vertices, faces, normals, areas, label, texel_size, max_page_size, gutter)
+        return xatlas_charts(vertices, faces, texels_per_unit, max_page_size, gutter, texel_size)
+    return front_plane_charts(vertices, faces, normals, areas, label, texels_per_unit, max_page_size, gutter,
+                              texel_size)

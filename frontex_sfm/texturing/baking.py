@@ -7,11 +7,21 @@ texel coordinates p = (x, y) to the 3D point is affine inside the face:
 ``H = K [R A_f | R b_f + t]`` (METHOD.md section 5; for a flat chart this is the paper's front
 texture); for a photo with lens distortion X(p) goes through the COLMAP camera model instead.
 
-Each texel is painted from the best photo of its face that sees the texel's own 3D point (the
-depth test of visibility.py): where the best photo's view of a texel is hidden, the next best
-photo paints it. The photo is sampled with a filter matched to the texel's footprint: trilinear
-interpolation in a Gaussian pyramid (cv2.pyrDown) at the level where one texel covers about one
-pixel, never point sampling. Photos are streamed: one photo and its pyramid in memory at a time.
+Which photo paints a texel: the first of its face's candidate photos (best first) that sees the
+texel's own 3D point (inside the image, in front, not hidden: the depth test of visibility.py)
+away from a depth discontinuity of that photo (silhouettes.py: within about a depth-map pixel
+plus the sample's filter radius of one, the photo's pixel may mix in the background). Where every
+candidate sees the texel only at such an edge, none paints it: it is filled like the texels no
+photo sees (fill.py, from the chart's painted texels), so a ridge against the sky takes the roof's
+colour and not the sky's. The photo is sampled with a filter matched to the texel's footprint:
+trilinear interpolation in a Gaussian pyramid (cv2.pyrDown) at the level where one texel covers
+about one pixel, never point sampling.
+
+Two passes, each one work item per photo on ``threads`` threads (texturing/parallel.py; results
+are combined in photo order, so the output does not depend on the thread count): the visibility
+pass needs only the depth maps; the painting pass streams the photos (a few photos and their
+pyramids in memory at a time) and paints, per page, only the texels that photo paints, their
+homographies evaluated in float32 relative to each face's first corner.
 
 Texel conventions: see atlas.py (texel (i, j) centre at (i + 0.5, j + 0.5), y down).
 """
@@ -28,12 +38,18 @@ from .atlas import Atlas
 from ..cameras.view import View, cam_to_img, world_to_cam
 from ..errors import FrontexError
 from ..progress import log
-from .sampling import barycentric, build_pyramid, sample_trilinear
+from .density import photo_density_of
+from .adjacency import face_adjacency
+from .fill import fill_holes, fill_outward
+from .parallel import thread_map
+from .sampling import barycentric, build_pyramid, sample_pyramid, sample_trilinear  # noqa: F401 (re-exported)
+from .silhouettes import EDGE_MARGIN, edge_distance
 from .view_selection import ViewCandidates
-from .visibility import DepthMap, points_visible
+from .visibility import DepthMap
 
 RASTER_CHUNK = 8_000_000  # candidate texels per rasterisation chunk (bounds memory)
-SAMPLE_CHUNK = 4_000_000  # texels per sampling chunk
+SAMPLE_CHUNK = 65_536  # texels per sampling chunk (fixed: chunking never depends on the thread count)
+UNSEEN_FILL = ("smooth", "flat", "mark")
 
 
 @dataclass
@@ -43,18 +59,25 @@ class BakeResult:
     Attributes:
         pages: list of (H, W, 3) uint8 RGB.
         texels_painted: texels painted from a photo.
-        texels_unseen: chart texels that no photo sees (filled from painted neighbours).
-        texels_fallback: texels painted from a photo other than their face's best (best one hidden).
+        texels_unseen: chart texels that no photo sees (filled, see fill.py).
+        texels_fallback: texels painted from a photo other than their face's best (the best one
+            does not see them: hidden, outside the image, or only at a silhouette).
+        texels_silhouette: texels every candidate photo sees only at a depth discontinuity
+            (filled like the unseen ones).
         texels_per_view: (n_views,) int64 texels painted by each photo.
         skipped_photos: names of photos that could not be read.
+        unseen_area: surface no photo sees, scene units squared (per face: its area times the
+            share of its texels no photo sees).
     """
 
     pages: list[np.ndarray]
     texels_painted: int = 0
     texels_unseen: int = 0
     texels_fallback: int = 0
+    texels_silhouette: int = 0
     texels_per_view: np.ndarray | None = None
     skipped_photos: list[str] = field(default_factory=list)
+    unseen_area: float = 0.0
 
 
 def face_affine_maps(vertices: np.ndarray, faces: np.ndarray, corner_texel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -228,6 +251,8 @@ def fill_empty(page: np.ndarray, painted: np.ndarray) -> np.ndarray:
         page: (H, W, 3) float32 colours (garbage where not painted).
         painted: (H, W) bool.
     """
+    if page.dtype == np.uint8:
+        return fill_outward(page, painted)
     if painted.all():
         return page
     if not painted.any():
@@ -238,61 +263,228 @@ def fill_empty(page: np.ndarray, painted: np.ndarray) -> np.ndarray:
 
 
 @dataclass
-class _PageTexels:
-    """Texels of one page, sorted by the photo that paints them."""
+class _Page:
+    """The chart texels of one page, in raster order."""
 
+    size: tuple[int, int]
     lin: np.ndarray  # (N,) int64 texel index y * W + x
     face: np.ndarray  # (N,) int64
-    border: np.ndarray  # (N,) bool, centre outside the face (sample point clamped onto it)
-    bounds: np.ndarray  # (n_views + 1,) start of each photo's run in lin
-    unseen: int
-    unseen_face_lin: np.ndarray  # (M,) texels of faces that no photo sees at all
-    unseen_face_id: np.ndarray  # (M,) their face
+    px: np.ndarray  # (N,) float32 sample point (texel centre, or clamped onto its face)
+    py: np.ndarray
 
 
-def assign_views(face_map: np.ndarray, border_map: np.ndarray, A, b, corner_texel: np.ndarray,
-                 candidates: ViewCandidates, views: list[View], depth_maps: list[DepthMap],
-                 depth_tolerance: float) -> tuple[_PageTexels, int]:
-    """Choose the photo of every texel of a page: its face's best photo that sees the texel."""
-    width = face_map.shape[1]
-    lin_all = np.flatnonzero(face_map.ravel() >= 0)
-    face_all = face_map.ravel()[lin_all].astype(np.int64)
-    border_all = border_map.ravel()[lin_all]
-    view_of = np.full(len(lin_all), -1, dtype=np.int16)
-    fallback = 0
-    for c0 in range(0, len(lin_all), SAMPLE_CHUNK):
-        chunk = slice(c0, c0 + SAMPLE_CHUNK)
-        face = face_all[chunk]
-        p = texel_points(lin_all[chunk], width, face, border_all[chunk], corner_texel)
-        X = np.einsum("nij,nj->ni", A[face], p) + b[face]
-        chosen = np.full(len(face), -1, dtype=np.int16)
-        for k in range(candidates.view.shape[1]):
-            cand = candidates.view[face, k]
-            todo = np.flatnonzero((chosen < 0) & (cand >= 0))
-            if len(todo) == 0:
+def _page_texels(atlas: Atlas, page_index: int) -> _Page:
+    size = atlas.page_sizes[page_index]
+    on_page = np.flatnonzero(atlas.face_page == page_index)
+    face_map, border_map = rasterize_page(atlas.corner_texel[on_page], on_page.astype(np.int32), size)
+    rows, cols = np.nonzero(face_map >= 0)
+    lin = rows * size[0] + cols
+    face = face_map.ravel()[lin].astype(np.int64)
+    border = np.flatnonzero(border_map.ravel()[lin])
+    del face_map, border_map
+    px = cols.astype(np.float32) + np.float32(0.5)
+    py = rows.astype(np.float32) + np.float32(0.5)
+    if len(border):
+        p = clamp_to_triangles(np.stack([px[border], py[border]], axis=1).astype(np.float64),
+                               atlas.corner_texel[face[border]])
+        px[border], py[border] = p[:, 0], p[:, 1]
+    return _Page(size=size, lin=lin, face=face, px=px, py=py)
+
+
+class _PhotoMaps:
+    """Texel -> photo maps of the faces ``face_ids`` in one photo, in tables over all faces.
+
+    Pinhole photos: each face's homography, shifted to the face's first corner o (so that the
+    texel offsets p - o are small and float32 keeps about 1e-4 pixels), as (9, F) float32
+    coefficients; the homogeneous third coordinate is the camera-frame depth. Other photos: the
+    3D point through the camera model (float64).
+    """
+
+    def __init__(self, view: View, A: np.ndarray, b: np.ndarray, origin: np.ndarray, face_ids: np.ndarray):
+        self.view = view
+        self.ox, self.oy = origin
+        self.pinhole = view.is_pinhole
+        sel = face_ids
+        if self.pinhole:
+            H = face_homographies(view, A[sel], b[sel])
+            H[:, :, 2] += H[:, :, 0] * self.ox[sel, None] + H[:, :, 1] * self.oy[sel, None]
+            self.coef = np.zeros((9, len(A)), dtype=np.float32)
+            self.coef[:, sel] = H.reshape(-1, 9).T
+        else:
+            self.A, self.b = A, b
+
+    def project(self, face: np.ndarray, px: np.ndarray, py: np.ndarray, footprint: bool = False):
+        """Photo coordinates (COLMAP convention) u, v and camera-frame depth z (float32 (m,) each;
+        NaN where the model cannot project) of texel sample points (px, py) of faces ``face``, and
+        with ``footprint`` their footprint (photo pixels per texel, the longer column of the map's
+        Jacobian), else None."""
+        dx = px - self.ox[face]
+        dy = py - self.oy[face]
+        if self.pinhole:
+            c = self.coef[:, face]
+            mz = c[6] * dx + c[7] * dy + c[8]
+            with np.errstate(divide="ignore", invalid="ignore"):
+                inv = np.float32(1.0) / mz
+                u = (c[0] * dx + c[1] * dy + c[2]) * inv
+                v = (c[3] * dx + c[4] * dy + c[5]) * inv
+                foot = None
+                if footprint:
+                    j0 = np.hypot(c[0] - u * c[6], c[3] - v * c[6])
+                    j1 = np.hypot(c[1] - u * c[7], c[4] - v * c[7])
+                    foot = np.maximum(j0, j1) * np.abs(inv)
+            return u, v, mz, foot
+        p = np.stack([px, py], axis=1).astype(np.float64)
+        uv, foot = texel_to_photo(self.view, self.A, self.b, face, p)
+        X = np.einsum("nij,nj->ni", self.A[face], p) + self.b[face]
+        z = X @ self.view.R[2] + self.view.t[2]
+        return (uv[:, 0].astype(np.float32), uv[:, 1].astype(np.float32), z.astype(np.float32),
+                foot.astype(np.float32) if footprint else None)
+
+
+def _bounds(view: np.ndarray, n_views: int) -> np.ndarray:
+    """(n_views + 2,) start of the runs of -1, 0, 1, ... in ``view`` (N,) sorted stably by value."""
+    return np.concatenate([[0], np.cumsum(np.bincount(view.astype(np.int64) + 1, minlength=n_views + 1))])
+
+
+class _Baker:
+    """The state shared by the two passes (see module docstring)."""
+
+    def __init__(self, vertices, faces, atlas, candidates, views, depth_maps, depth_tolerance, min_angle_cos,
+                 correction, blend, strict):
+        self.vertices, self.faces, self.atlas = vertices, faces, atlas
+        self.candidates, self.views, self.depth_maps = candidates, views, depth_maps
+        self.depth_tolerance, self.min_angle_cos = depth_tolerance, min_angle_cos
+        self.correction, self.blend, self.strict = correction, blend, strict
+        self.A, self.b = face_affine_maps(vertices, faces, atlas.corner_texel)
+        o = atlas.corner_texel[:, 0].astype(np.float32)
+        self.origin = (np.ascontiguousarray(o[:, 0]), np.ascontiguousarray(o[:, 1]))
+        self.pages: list[_Page] = []
+        self.view_of: list[np.ndarray] = []  # per page (N,) int16 photo painting each texel, -1 none
+        self.order: list[np.ndarray] = []  # per page: texels sorted by view_of
+        self.bounds: list[np.ndarray] = []  # per page: start of each photo's texels in order
+        self._edges: dict[int, np.ndarray] = {}
+
+    # ------------------------------------------------------------------ visibility pass
+    def test(self, job: tuple[int, int, list[np.ndarray]]) -> list[tuple[np.ndarray, np.ndarray]]:
+        """For photo v, a rank and per page the texels (indices) whose candidate v is at that rank:
+        (seen, seen away from a silhouette), (n,) bool each."""
+        v, rank, per_page = job
+        view, dm = self.views[v], self.depth_maps[v]
+        if v not in self._edges:  # each photo is tested by one thread at a time
+            self._edges[v] = edge_distance(view, dm, self.min_angle_cos).ravel()
+        dist = self._edges[v]
+        h, w = dm.depth.shape
+        near = dm.near.ravel()
+        inv_sx, inv_sy = np.float32(1.0 / dm.scale[0]), np.float32(1.0 / dm.scale[1])
+        keep_z = np.float32(1.0 - self.depth_tolerance)
+        face_ids = np.flatnonzero(self.candidates.view[:, rank] == v)
+        maps = _PhotoMaps(view, self.A, self.b, self.origin, face_ids)
+        # Margin around silhouettes: EDGE_MARGIN depth-map pixels plus the radius of the sample's
+        # filter (half its footprint), per face.
+        margin = np.zeros(len(self.faces), dtype=np.float32)
+        foot = photo_density_of(view, self.vertices, self.faces[face_ids]) / self.atlas.texels_per_unit[face_ids]
+        margin[face_ids] = EDGE_MARGIN + 0.5 * foot / float(np.mean(dm.scale))
+        out = []
+        for page, idx_all in zip(self.pages, per_page):
+            seen = np.zeros(len(idx_all), dtype=bool)
+            clean = np.zeros(len(idx_all), dtype=bool)
+            for c0 in range(0, len(idx_all), SAMPLE_CHUNK):
+                idx = idx_all[c0:c0 + SAMPLE_CHUNK]
+                face = page.face[idx]
+                u, vv, z, _ = maps.project(face, page.px[idx], page.py[idx])
+                with np.errstate(invalid="ignore"):
+                    inside = (z > 0) & (u >= 0) & (u < view.width) & (vv >= 0) & (vv < view.height)
+                sel = np.flatnonzero(inside)
+                cell = (np.minimum((vv[sel] * inv_sy).astype(np.int64), h - 1) * w
+                        + np.minimum((u[sel] * inv_sx).astype(np.int64), w - 1))
+                vis = z[sel] * keep_z <= near[cell]
+                seen[c0 + sel] = vis
+                clean[c0 + sel] = vis & (dist[cell] > margin[face[sel]])
+            out.append((seen, clean))
+        return out
+
+    def choose(self, threads: int | None) -> tuple[int, int]:
+        """The photo of every texel: its face's first candidate that sees it away from a
+        silhouette; ranks are tested in turn, each only on the texels still without a photo.
+        Returns (texels painted from a later candidate, texels seen only at silhouettes)."""
+        cand = self.candidates.view
+        pending = [np.arange(len(p.lin)) for p in self.pages]
+        view_of = [np.full(len(p.lin), -1, dtype=np.int16) for p in self.pages]
+        seen_any = [np.zeros(len(p.lin), dtype=bool) for p in self.pages]
+        fallback = 0
+        for k in range(cand.shape[1]):
+            groups = []  # per page: (texels sorted by their rank-k photo, bounds per photo)
+            for p, page in enumerate(self.pages):
+                vk = cand[page.face[pending[p]], k].astype(np.int16)
+                order = np.argsort(vk, kind="stable")  # radix sort on int16
+                groups.append((pending[p][order], _bounds(vk, len(self.views))))
+            photos = [v for v in range(len(self.views)) if any(g[1][v + 2] > g[1][v + 1] for g in groups)]
+            if not photos:
                 break
-            for v in np.unique(cand[todo]).tolist():
-                sel = todo[cand[todo] == v]
-                vis, _ = points_visible(views[v], depth_maps[v], X[sel], depth_tolerance)
-                chosen[sel[vis]] = v
-                if k > 0:
-                    fallback += int(vis.sum())
-        view_of[chunk] = chosen
-    order = np.argsort(view_of, kind="stable")  # radix sort on int16
-    bounds = np.searchsorted(view_of[order], np.arange(-1, len(views) + 1))
-    unseen = int(bounds[1] - bounds[0])
-    keep = order[bounds[1]:]
-    none = order[:bounds[1]]
-    unseen_face = candidates.view[face_all[none], 0] < 0
-    return _PageTexels(lin=lin_all[keep], face=face_all[keep], border=border_all[keep],
-                       bounds=bounds[1:] - bounds[1], unseen=unseen,
-                       unseen_face_lin=lin_all[none][unseen_face],
-                       unseen_face_id=face_all[none][unseen_face]), fallback
+            jobs = ((v, k, [g[0][g[1][v + 1]:g[1][v + 2]] for g in groups]) for v in photos)
+            for v, result in zip(photos, thread_map(self.test, jobs, threads)):
+                for p, (seen, clean) in enumerate(result):
+                    idx = groups[p][0][groups[p][1][v + 1]:groups[p][1][v + 2]]
+                    seen_any[p][idx[seen]] = True
+                    view_of[p][idx[clean]] = v
+                    if k > 0:
+                        fallback += int(clean.sum())
+                log.debug("visibility: candidates of rank %d tested in %s", k + 1, self.views[v].name)
+            pending = [pending[p][view_of[p][pending[p]] < 0] for p in range(len(self.pages))]
+        silhouette = 0
+        for p in range(len(self.pages)):
+            silhouette += int((seen_any[p] & (view_of[p] < 0)).sum())
+            order = np.argsort(view_of[p], kind="stable")  # radix sort on int16
+            self.view_of.append(view_of[p])
+            self.order.append(order)
+            self.bounds.append(_bounds(view_of[p], len(self.views)))
+        self._edges.clear()
+        return fallback, silhouette
+
+    def texels_of(self, v: int) -> int:
+        return sum(int(b[v + 2] - b[v + 1]) for b in self.bounds)
+
+    # ------------------------------------------------------------------ painting pass
+    def paint(self, v: int):
+        """Colours of the texels photo v paints: per page (indices into the page's texels,
+        (n, 3) float32 colours); None when the photo paints nothing; the FrontexError when it
+        cannot be read (and not strict)."""
+        if self.texels_of(v) == 0:
+            return None
+        view = self.views[v]
+        try:
+            photo = read_photo(view)
+        except FrontexError as exc:
+            if self.strict:
+                raise
+            return exc
+        pyramid = build_pyramid(photo)
+        del photo
+        per_page = [self.order[p][self.bounds[p][v + 1]:self.bounds[p][v + 2]] for p in range(len(self.pages))]
+        face_ids = np.flatnonzero((self.candidates.view == v).any(axis=1))
+        maps = _PhotoMaps(view, self.A, self.b, self.origin, face_ids)
+        out = []
+        for page, idx_all in zip(self.pages, per_page):
+            colours = np.zeros((len(idx_all), 3), dtype=np.float32)
+            for c0 in range(0, len(idx_all), SAMPLE_CHUNK):
+                idx = idx_all[c0:c0 + SAMPLE_CHUNK]
+                u, vv, _, foot = maps.project(page.face[idx], page.px[idx], page.py[idx], footprint=True)
+                sampled = sample_pyramid(pyramid, u, vv, foot)
+                if self.correction is not None:
+                    sampled = self.correction.apply(v, sampled)
+                colours[c0:c0 + len(idx)] = sampled
+            out.append((idx_all, colours))
+        if self.blend is not None:
+            self.blend.sample(v, view, pyramid, self.depth_maps[v],
+                              self.correction.apply if self.correction is not None else None)
+        return out
 
 
 def bake(vertices: np.ndarray, faces: np.ndarray, atlas: Atlas, candidates: ViewCandidates,
          views: list[View], depth_maps: list[DepthMap], *,
-         depth_tolerance: float = 0.01, strict: bool = False, correction=None, blend=None) -> BakeResult:
+         depth_tolerance: float = 0.01, strict: bool = False, correction=None, blend=None,
+         min_angle_cos: float = 0.1, threads: int | None = None, unseen_fill: str = "smooth",
+         unseen_colour: tuple[int, int, int] = (255, 0, 255)) -> BakeResult:
     """Paint all pages (see module docstring).
 
     Args:
@@ -300,103 +492,153 @@ def bake(vertices: np.ndarray, faces: np.ndarray, atlas: Atlas, candidates: View
         correction: optional levelling.ColourCorrection, applied to every sampled colour of its photo.
         blend: optional seam_blending.SeamBlend (built for ``candidates.view[:, 0]``): reads its
             seam points while each photo is in memory; its offsets are added to the texels
-            painted by their face's first candidate after all photos, before the gutter fill.
+            painted by their face's first candidate after all photos, before the fill.
+        min_angle_cos: the view selection's limit, which sets the silhouette test's depth step.
+        threads: worker threads (None: all cores); the output is the same for every count.
+        unseen_fill: "smooth", "flat" or "mark" (fill.py); unseen_colour: RGB of "mark".
     """
     if len(views) > np.iinfo(np.int16).max:
         raise FrontexError(f"{len(views)} photos: at most {np.iinfo(np.int16).max} are supported in one run.")
-    A, b = face_affine_maps(vertices, faces, atlas.corner_texel)
-    pages_texels = []
-    result = BakeResult(pages=[], texels_per_view=np.zeros(len(views), dtype=np.int64))
+    if unseen_fill not in UNSEEN_FILL:
+        raise ValueError(f"unseen_fill must be one of {UNSEEN_FILL}")
+    baker = _Baker(vertices, faces, atlas, candidates, views, depth_maps, depth_tolerance, min_angle_cos,
+                   correction, blend, strict)
     for page_index, size in enumerate(atlas.page_sizes):
-        on_page = np.flatnonzero(atlas.face_page == page_index)
-        face_map, border_map = rasterize_page(atlas.corner_texel[on_page], on_page.astype(np.int32), size)
-        texels, fallback = assign_views(face_map, border_map, A, b, atlas.corner_texel, candidates, views,
-                                        depth_maps, depth_tolerance)
-        del face_map, border_map
-        pages_texels.append(texels)
-        result.texels_unseen += texels.unseen
-        result.texels_fallback += fallback
-        log.info("page %d/%d: %dx%d texels, %d on charts, %d seen by no photo", page_index + 1,
-                 len(atlas.page_sizes), size[0], size[1], len(texels.lin) + texels.unseen, texels.unseen)
-    colours = [np.zeros((h, w, 3), dtype=np.float32) for (w, h) in atlas.page_sizes]
-    painted = [np.zeros((h, w), dtype=bool) for (w, h) in atlas.page_sizes]
-    for v, view in enumerate(views):
-        n_texels = sum(int(t.bounds[v + 1] - t.bounds[v]) for t in pages_texels)
-        if n_texels == 0:
+        log.info("page %d/%d: rasterising %dx%d texels", page_index + 1, len(atlas.page_sizes), size[0], size[1])
+        baker.pages.append(_page_texels(atlas, page_index))
+    n_texels = sum(len(p.lin) for p in baker.pages)
+    log.info("baking: %d chart texels; testing them against %d photo(s) (depth maps, silhouettes)",
+             n_texels, len(views))
+    fallback, silhouette = baker.choose(threads)
+    result = BakeResult(pages=[], texels_per_view=np.zeros(len(views), dtype=np.int64),
+                        texels_fallback=fallback, texels_silhouette=silhouette)
+    colours = [np.zeros((len(p.lin), 3), dtype=np.float32) for p in baker.pages]
+    painted = [np.zeros(len(p.lin), dtype=bool) for p in baker.pages]
+    for v, out in enumerate(thread_map(baker.paint, range(len(views)), threads)):
+        name = f"photo {v + 1}/{len(views)} {views[v].name}"
+        if isinstance(out, FrontexError):
+            log.warning("skipping %s", out)
+            result.skipped_photos.append(views[v].name)
             continue
-        try:
-            photo = read_photo(view)
-        except FrontexError as exc:
-            if strict:
-                raise
-            log.warning("skipping %s", exc)
-            result.skipped_photos.append(view.name)
-            result.texels_unseen += n_texels
-            continue
-        log.info("photo %d/%d %s: painting %d texels", v + 1, len(views), view.name, n_texels)
-        pyramid = build_pyramid(photo)
-        H = face_homographies(view, A, b, (candidates.view == v).any(axis=1)) if view.is_pinhole else None
-        for page_index, texels in enumerate(pages_texels):
-            width = atlas.page_sizes[page_index][0]
-            for c0 in range(int(texels.bounds[v]), int(texels.bounds[v + 1]), SAMPLE_CHUNK):
-                chunk = slice(c0, min(c0 + SAMPLE_CHUNK, int(texels.bounds[v + 1])))
-                lin, face = texels.lin[chunk], texels.face[chunk]
-                p = texel_points(lin, width, face, texels.border[chunk], atlas.corner_texel)
-                uv, foot = texel_to_photo(view, A, b, face, p, H)
-                sampled = sample_trilinear(pyramid, uv, foot)
-                if correction is not None:
-                    sampled = correction.apply(v, sampled)
-                colours[page_index].reshape(-1, 3)[lin] = sampled
-                painted[page_index].reshape(-1)[lin] = True
-        if blend is not None:
-            blend.sample(v, view, pyramid, depth_maps[v], correction.apply if correction is not None else None)
-        result.texels_per_view[v] = n_texels
-        result.texels_painted += n_texels
-        del photo, pyramid
+        n = 0
+        for p, (idx, col) in enumerate(out or []):
+            colours[p][idx] = col
+            painted[p][idx] = True
+            n += len(idx)
+        log.info("%s: %d texels", name, n)
+        result.texels_per_view[v] = n
+        result.texels_painted += n
     if blend is not None:
         blend.solve()
         corner_offset = blend.face_corner_offsets()
-        first = candidates.view[:, 0]
-        for page_index, texels in enumerate(pages_texels):
-            _add_seam_offsets(colours[page_index], texels, atlas.page_sizes[page_index][0], atlas.corner_texel,
-                              corner_offset, first)
-    for page_index in range(len(atlas.page_sizes)):
-        filled = fill_empty(colours[page_index], painted[page_index])
-        _flatten_unseen_charts(filled, pages_texels[page_index], atlas.chart_of_face)
-        result.pages.append(np.clip(np.rint(filled), 0, 255).astype(np.uint8))
+        for p, page in enumerate(baker.pages):
+            _add_seam_offsets(colours[p], page, baker.view_of[p], atlas.corner_texel, corner_offset,
+                              candidates.view[:, 0])
+    area = 0.5 * np.linalg.norm(np.cross(vertices[faces[:, 1]] - vertices[faces[:, 0]],
+                                         vertices[faces[:, 2]] - vertices[faces[:, 0]]), axis=1)
+    lone: list[np.ndarray] = []
+
+    def lone_colour() -> np.ndarray:  # only when some chart has no painted texel (face adjacency costs)
+        if not lone:
+            lone.append(_lone_chart_colours(faces, area, baker.pages, colours, painted, atlas.chart_of_face))
+        return lone[0]
+
+    texels_of_face = np.zeros(len(faces))
+    unseen_of_face = np.zeros(len(faces))
+    for p, page in enumerate(baker.pages):
+        result.texels_unseen += int((~painted[p]).sum())
+        # Texels seen only at silhouettes are filled, but not missing from the photos.
+        no_photo = ~painted[p] & (baker.view_of[p] < 0)
+        texels_of_face += np.bincount(page.face, minlength=len(faces))
+        unseen_of_face += np.bincount(page.face[no_photo], minlength=len(faces))
+        result.pages.append(_finish_page(page, colours[p], painted[p], no_photo, atlas.chart_of_face, lone_colour,
+                                         unseen_fill, unseen_colour))
+    result.texels_unseen -= silhouette
+    result.unseen_area = float(np.sum(area * unseen_of_face / np.maximum(texels_of_face, 1)))
     return result
 
 
-def _add_seam_offsets(colour: np.ndarray, texels: _PageTexels, width: int, corner_texel: np.ndarray,
+def _lone_chart_colours(faces: np.ndarray, area: np.ndarray, pages: list[_Page], colours: list[np.ndarray],
+                        painted: list[np.ndarray], chart_of_face: np.ndarray, rings: int = 16) -> np.ndarray:
+    """(n_charts, 3) one flat colour for every chart: the area-weighted mean, over its faces, of
+    the mean painted colour of the nearest faces (across mesh edges, up to ``rings`` rings) that
+    have painted texels; the mean of all painted texels where none is that near. Used for the
+    charts with no painted texel at all: a colour continued from a neighbour as streaks would
+    look like a texture nobody photographed."""
+    n_faces = len(faces)
+    total = np.zeros((n_faces, 3))
+    count = np.zeros(n_faces)
+    for page, col, ok in zip(pages, colours, painted):
+        sel = np.flatnonzero(ok)[::7]  # a face's mean colour needs only some of its texels
+        f = page.face[sel]
+        count += np.bincount(f, minlength=n_faces)
+        for c in range(3):
+            total[:, c] += np.bincount(f, col[sel, c], minlength=n_faces)
+    has = count > 0
+    colour = np.where(has[:, None], total / np.maximum(count, 1)[:, None], 0.0)
+    overall = total.sum(axis=0) / max(count.sum(), 1.0)
+    pairs = face_adjacency(faces)
+    pairs = np.concatenate([pairs, pairs[:, ::-1]])
+    for _ in range(rings):
+        need = ~has
+        if not need.any():
+            break
+        step = pairs[need[pairs[:, 0]] & has[pairs[:, 1]]]
+        if len(step) == 0:
+            break
+        n = np.bincount(step[:, 0], minlength=n_faces)
+        reached = n > 0
+        for c in range(3):
+            colour[reached, c] = np.bincount(step[:, 0], colour[step[:, 1], c], minlength=n_faces)[reached] / n[reached]
+        has |= reached
+    colour[~has] = overall
+    n_charts = int(chart_of_face.max()) + 1 if len(chart_of_face) else 0
+    w = np.bincount(chart_of_face, area, n_charts)
+    out = np.stack([np.bincount(chart_of_face, area * colour[:, c], n_charts) for c in range(3)], axis=1)
+    return out / np.maximum(w, 1e-300)[:, None]
+
+
+def _finish_page(page: _Page, colours: np.ndarray, painted: np.ndarray, no_photo: np.ndarray,
+                 chart_of_face: np.ndarray, lone_colour, unseen_fill: str, unseen_colour) -> np.ndarray:
+    """The page as (H, W, 3) uint8: painted texels, holes filled within their charts (fill.py),
+    charts without any painted texel one flat colour each (``lone_colour()``), unseen texels marked
+    with ``unseen_colour`` for "mark", the rest of the page filled outward from the charts."""
+    width, height = page.size
+    image = np.zeros((height, width, 3), dtype=np.uint8)
+    flat = image.reshape(-1, 3)
+    np.clip(colours, 0.0, 255.0, out=colours)
+    colours += np.float32(0.5)
+    flat[page.lin] = colours.astype(np.uint8)  # holes are overwritten below
+    chart_map = np.full(width * height, -1, dtype=np.int32)
+    chart = chart_of_face[page.face]
+    chart_map[page.lin] = chart
+    holes = np.flatnonzero(~painted)
+    unanchored = fill_holes(image, chart_map, page.lin[holes], "flat" if unseen_fill == "flat" else "smooth")
+    if unanchored.any():
+        lone = holes[unanchored]
+        flat[page.lin[lone]] = np.clip(np.rint(lone_colour()[chart[lone]]), 0, 255).astype(np.uint8)
+    if unseen_fill == "mark":
+        flat[page.lin[no_photo]] = np.asarray(unseen_colour, dtype=np.uint8)
+    del chart_map
+    on_chart = np.zeros((height, width), dtype=bool)
+    on_chart.reshape(-1)[page.lin] = True
+    return fill_outward(image, on_chart)
+
+
+def _add_seam_offsets(colour: np.ndarray, page: _Page, view_of: np.ndarray, corner_texel: np.ndarray,
                       corner_offset: np.ndarray, first: np.ndarray, min_offset: float = 0.25) -> None:
     """Add the seam-blending offsets (F, 3, 3), interpolated barycentrically inside each face, to
-    the page's texels painted by their face's first candidate ``first`` (F,) (in place)."""
+    the page's texel colours ``colour`` (N, 3) painted by their face's first candidate ``first``
+    (F,) (in place)."""
 
     affected = np.abs(corner_offset).max(axis=(1, 2)) > min_offset
-    view_of = np.repeat(np.arange(len(texels.bounds) - 1), np.diff(texels.bounds))
-    for c0 in range(0, len(texels.lin), SAMPLE_CHUNK):
+    for c0 in range(0, len(page.lin), SAMPLE_CHUNK):
         chunk = slice(c0, c0 + SAMPLE_CHUNK)
-        face = texels.face[chunk]
+        face = page.face[chunk]
         sel = np.flatnonzero(affected[face] & (view_of[chunk] == first[face]))
         if len(sel) == 0:
             continue
         f = face[sel]
-        lin = texels.lin[chunk][sel]
-        p = texel_points(lin, width, f, texels.border[chunk][sel], corner_texel)
+        p = np.stack([page.px[chunk][sel], page.py[chunk][sel]], axis=1).astype(np.float64)
         lam = barycentric(p, corner_texel[f]).astype(np.float32)
-        colour.reshape(-1, 3)[lin] += np.einsum("nk,nkc->nc", lam, corner_offset[f])
-
-
-def _flatten_unseen_charts(page: np.ndarray, texels: _PageTexels, chart_of_face: np.ndarray) -> None:
-    """Give the charts of faces that no photo sees one flat colour each, the mean of what the
-    nearest-texel fill put there: streaks continued from a neighbouring chart would look like a
-    texture on a surface nobody photographed (a building's roof seen from the street)."""
-    lin = texels.unseen_face_lin
-    if len(lin) == 0:
-        return
-    chart = chart_of_face[texels.unseen_face_id]
-    flat = page.reshape(-1, 3)
-    ids, inverse = np.unique(chart, return_inverse=True)
-    counts = np.bincount(inverse, minlength=len(ids)).astype(np.float64)
-    mean = np.stack([np.bincount(inverse, flat[lin, c], len(ids)) for c in range(3)], axis=1) / counts[:, None]
-    flat[lin] = mean[inverse]
+        colour[c0 + sel] += np.einsum("nk,nkc->nc", lam, corner_offset[f])

@@ -13,15 +13,16 @@ import numpy as np
 _REMAP_COLS = 4096  # cv2.remap wants maps well below SHRT_MAX columns
 
 
-def _remap(image: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
-    """Bilinear samples (N, 3) float32 of image at OpenCV coordinates (pixel centres at integers)."""
+def _remap(image: np.ndarray, x: np.ndarray, y: np.ndarray, interpolation: int = cv2.INTER_LINEAR) -> np.ndarray:
+    """Samples (N, 3) float32 of image at OpenCV coordinates (pixel centres at integers), bilinear
+    unless ``interpolation`` says otherwise."""
     n = len(x)
     rows = -(-n // _REMAP_COLS)
     mx = np.zeros(rows * _REMAP_COLS, dtype=np.float32)
     my = np.zeros(rows * _REMAP_COLS, dtype=np.float32)
     mx[:n], my[:n] = x, y
     out = cv2.remap(image, mx.reshape(rows, _REMAP_COLS), my.reshape(rows, _REMAP_COLS),
-                    interpolation=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+                    interpolation=interpolation, borderMode=cv2.BORDER_REPLICATE)
     return out.reshape(-1, image.shape[2])[:n].astype(np.float32)
 
 
@@ -67,3 +68,42 @@ def barycentric(p: np.ndarray, tri: np.ndarray) -> np.ndarray:
     l2 = (e1[:, 0] * d[:, 1] - e1[:, 1] * d[:, 0]) / det
     lam = np.clip(np.stack([1 - l1 - l2, l1, l2], axis=1), 0.0, None)
     return lam / np.maximum(lam.sum(axis=1, keepdims=True), 1e-12)
+
+
+def sample_pyramid(pyramid: list[np.ndarray], u: np.ndarray, v: np.ndarray, footprint: np.ndarray) -> np.ndarray:
+    """:func:`sample_trilinear` for float32 coordinates u, v (N,) (COLMAP pixels) and footprint (N,),
+    the baking stage's hot loop, with bicubic instead of bilinear lookups in each level.
+
+    Bicubic because the texels are read again, bilinearly, by the viewer: two bilinear
+    resamplings at the photo's own density blur what one (exact projective resampling) keeps;
+    measured on the telephoto scene, bicubic baking recovers 1.5-2 dB of it. Texels at level 0
+    (footprint at most one pixel, the common case at the photos' own density) are read with one
+    lookup, not two."""
+    n_levels = len(pyramid)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        level = np.clip(np.log2(np.maximum(footprint, np.float32(1e-6))), np.float32(0.0), np.float32(n_levels - 1))
+    level = np.nan_to_num(level, nan=0.0)
+    lo = level.astype(np.int32)  # floor: level >= 0
+    frac = level - lo
+    out = np.empty((len(u), pyramid[0].shape[2]), dtype=np.float32)
+    base = (frac == 0) & (lo == 0)
+    sel = np.flatnonzero(base)
+    if len(sel):
+        out[sel] = _remap(pyramid[0], u[sel] - np.float32(0.5), v[sel] - np.float32(0.5), cv2.INTER_CUBIC)
+    rest = np.flatnonzero(~base)
+    if len(rest) == 0:
+        return out
+    lo_r = lo[rest]
+    for L in np.unique(lo_r).tolist():
+        sel = rest[lo_r == L]
+        s0 = np.float32(0.5 ** L)
+        c0 = _remap(pyramid[L], (u[sel] - np.float32(0.5)) * s0, (v[sel] - np.float32(0.5)) * s0, cv2.INTER_CUBIC)
+        if L + 1 < n_levels:
+            s1 = np.float32(0.5 ** (L + 1))
+            c1 = _remap(pyramid[L + 1], (u[sel] - np.float32(0.5)) * s1, (v[sel] - np.float32(0.5)) * s1,
+                        cv2.INTER_CUBIC)
+            w = frac[sel, None]
+            out[sel] = c0 + (c1 - c0) * w
+        else:
+            out[sel] = c0
+    return out

@@ -1,0 +1,170 @@
+"""Texel density per chart from the photo that paints it.
+
+A photo resolves a face best along the direction in which the face is least foreshortened: there,
+one scene unit covers ``s1`` photo pixels, ``s1`` the larger singular value of the Jacobian of the
+photo's projection (full COLMAP camera model) restricted to the face's plane, at the face's
+centroid. A texel no larger than ``1 / s1`` scene units keeps everything the photo holds about
+the face; this is the face's *photo density* (texels per scene unit).
+
+Charts take one density each: faces are grouped as the front-plane charts are (connected faces
+with the same best photo and normal direction bin, :func:`frontex_sfm.texturing.atlas.proto_charts`);
+a group's density is the area-weighted ``CHART_QUANTILE`` of its faces' photo densities, rounded
+up to a step of a quarter octave (so charts fall into a few density buckets, and a chart is at
+most 19 % denser than its photo needs). Faces no photo sees get ``UNSEEN_SCALE`` of the
+area-weighted median density of the others. When the charts would not fit ``max_pages`` pages of
+``max_page_size`` (at PACKING_EFFICIENCY), all densities are scaled down by one common factor.
+
+An explicit texel size gives every seen face the same density ``1 / texel_size``.
+
+Units: densities in texels per scene unit; areas in scene units squared.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..cameras.view import View, project_points
+from ..errors import FrontexError
+from ..progress import log
+from .atlas import PACKING_EFFICIENCY, UNSEEN_SCALE, proto_charts
+
+CHART_QUANTILE = 0.75  # a chart is at full resolution on three quarters of its area
+STEPS_PER_OCTAVE = 4  # density buckets: 2^(k/4) texels per unit
+FULL_RESOLUTION_TOLERANCE = 0.98  # a face at >= 98 % of its photo density counts as full resolution
+
+
+@dataclass
+class TexelDensity:
+    """Density of every face and the figures the report gives about it.
+
+    Attributes:
+        texels_per_unit: (F,) float64 texels per scene unit of every face's chart.
+        photo_density: (F,) float64 photo density of every face (0 where no photo sees it).
+        mode: "per_chart" (texel_size auto) or "fixed" (an explicit texel size).
+        cap_scale: the common factor applied to fit the pages (1.0 when the cap did not bind).
+        texel_size: area-weighted median texel size (scene units) of the seen faces.
+        texel_size_range: (finest, coarsest) texel size of the seen faces' charts.
+        full_resolution_share: share of the seen faces whose density is at least their photo's.
+    """
+
+    texels_per_unit: np.ndarray
+    photo_density: np.ndarray
+    mode: str
+    cap_scale: float
+    texel_size: float
+    texel_size_range: tuple[float, float]
+    full_resolution_share: float
+
+    @property
+    def capped(self) -> bool:
+        return self.cap_scale < 1.0
+
+    def report(self) -> dict:
+        return {"mode": self.mode, "texel_size_range": [float(self.texel_size_range[0]), float(self.texel_size_range[1])],
+                "faces_at_full_resolution": round(self.full_resolution_share, 4),
+                "capped": self.capped, "cap_scale": round(self.cap_scale, 4)}
+
+
+def photo_density_of(view: View, vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """(F,) photo pixels per scene unit along each face's least foreshortened direction in
+    ``view``, at the centroid, through the full camera model (central differences of 1e-4 of the
+    depth); 0 where the photo cannot project the face."""
+    tri = vertices[faces]
+    centroid = tri.mean(axis=1)
+    e1 = tri[:, 1] - tri[:, 0]
+    n = np.cross(e1, tri[:, 2] - tri[:, 0])
+    t1 = e1 / np.maximum(np.linalg.norm(e1, axis=1, keepdims=True), 1e-300)
+    t2 = np.cross(n, t1)
+    t2 /= np.maximum(np.linalg.norm(t2, axis=1, keepdims=True), 1e-300)
+    h = 1e-4 * np.maximum(np.abs(centroid @ view.R[2] + view.t[2]), 1e-12)[:, None]
+    cols = []
+    for t in (t1, t2):
+        plus, _ = project_points(view, centroid + h * t)
+        minus, _ = project_points(view, centroid - h * t)
+        cols.append((plus - minus) / (2 * h))
+    a = np.einsum("ij,ij->i", cols[0], cols[0])
+    b = np.einsum("ij,ij->i", cols[0], cols[1])
+    d = np.einsum("ij,ij->i", cols[1], cols[1])
+    s1 = np.sqrt(0.5 * (a + d) + np.sqrt(0.25 * (a - d) ** 2 + b * b))
+    return np.nan_to_num(s1, nan=0.0, posinf=0.0)
+
+
+def photo_density(views: list[View], vertices: np.ndarray, faces: np.ndarray, label: np.ndarray) -> np.ndarray:
+    """(F,) :func:`photo_density_of` each face in its photo ``label`` (F,) (-1: 0)."""
+    out = np.zeros(len(faces))
+    for v in np.unique(label[label >= 0]).tolist():
+        sel = np.flatnonzero(label == v)
+        out[sel] = photo_density_of(views[v], vertices, faces[sel])
+    return out
+
+
+def _weighted_quantile_per_group(values: np.ndarray, weights: np.ndarray, group: np.ndarray, q: float) -> np.ndarray:
+    """(n_groups,) weighted q-quantile of ``values`` within each group id (0..n_groups-1)."""
+    n_groups = int(group.max()) + 1
+    order = np.lexsort((values, group))
+    g, w = group[order], weights[order]
+    cum = np.cumsum(w)
+    start = np.searchsorted(g, np.arange(n_groups))
+    base = np.concatenate([[0.0], cum])[start]
+    total = np.bincount(g, w, n_groups)
+    target = base + q * total
+    # First element of each group whose cumulative weight reaches the target.
+    pos = np.searchsorted(cum, target, side="left")
+    end = np.searchsorted(g, np.arange(n_groups), side="right") - 1
+    return values[order][np.clip(np.minimum(pos, end), start, None)]
+
+
+def _median_texel_size(tpu: np.ndarray, areas: np.ndarray) -> float:
+    order = np.argsort(tpu, kind="stable")
+    cum = np.cumsum(areas[order])
+    return float(1.0 / tpu[order][np.searchsorted(cum, 0.5 * cum[-1])])
+
+
+def plan_density(views: list[View], vertices: np.ndarray, faces: np.ndarray, normals: np.ndarray,
+                 areas: np.ndarray, label: np.ndarray, *, texel_size: float | str, max_page_size: int,
+                 max_pages: int) -> TexelDensity:
+    """Texels per unit of every face (see module docstring).
+
+    Args:
+        vertices: (V, 3) scene frame; faces: (F, 3); normals: (F, 3); areas: (F,) units^2;
+        label: (F,) the photo that paints each face (-1 none).
+        texel_size: "auto" or scene units per texel.
+    """
+    seen = label >= 0
+    if not seen.any():
+        raise FrontexError("No photo sees any face of the mesh, so no texel size can be chosen. "
+                           "Check that the mesh and the cameras are in the same frame (align them "
+                           "with control points: frontex check --write-aligned).")
+    density = photo_density(views, vertices, faces, label)
+    seen &= density > 0
+    if texel_size == "auto":
+        mode = "per_chart"
+        group = proto_charts(faces, normals, label)
+        _, group = np.unique(group, return_inverse=True)
+        weight = np.where(seen, areas, 0.0) + 1e-300
+        chart_tpu = _weighted_quantile_per_group(np.where(seen, density, 0.0), weight, group, CHART_QUANTILE)
+        steps = np.ceil(np.log2(np.maximum(chart_tpu, 1e-300)) * STEPS_PER_OCTAVE - 1e-9)
+        tpu = np.where(seen, 2.0 ** (steps[group] / STEPS_PER_OCTAVE), 0.0)
+    else:
+        mode = "fixed"
+        tpu = np.where(seen, 1.0 / float(texel_size), 0.0)
+    reference = 1.0 / _median_texel_size(tpu[seen], areas[seen])
+    tpu = np.where(seen, tpu, UNSEEN_SCALE * reference)
+    cap_scale = 1.0
+    if mode == "per_chart":
+        capacity = max_pages * float(max_page_size) ** 2 * PACKING_EFFICIENCY
+        need = float(np.sum(areas * tpu ** 2))
+        if need > capacity:
+            cap_scale = float(np.sqrt(capacity / need))
+            tpu = tpu * cap_scale
+            log.info("texel density: the photos resolve %.4g-%.4g units per texel; all charts scaled by %.3g "
+                     "to fit %d page(s) of %d", 1 / tpu[seen].max() * cap_scale, 1 / tpu[seen].min() * cap_scale,
+                     cap_scale, max_pages, max_page_size)
+    full = float(np.mean(tpu[seen] >= FULL_RESOLUTION_TOLERANCE * density[seen]))
+    sizes = 1.0 / tpu[seen]
+    return TexelDensity(texels_per_unit=tpu, photo_density=density, mode=mode, cap_scale=cap_scale,
+                        texel_size=_median_texel_size(tpu[seen], areas[seen]),
+                        texel_size_range=(float(sizes.min()), float(sizes.max())),
+                        full_resolution_share=full)
