@@ -38,7 +38,6 @@ from .atlas import Atlas
 from ..cameras.view import View, cam_to_img, world_to_cam
 from ..errors import FrontexError
 from ..progress import log
-from .density import photo_density_of
 from .adjacency import face_adjacency
 from .fill import fill_holes, fill_outward
 from .parallel import thread_map
@@ -292,24 +291,25 @@ def _page_texels(atlas: Atlas, page_index: int) -> _Page:
 
 
 class _PhotoMaps:
-    """Texel -> photo maps of the faces ``face_ids`` in one photo, in tables over all faces.
+    """Texel -> photo maps of all faces in one photo.
 
-    Pinhole photos: each face's homography, shifted to the face's first corner o (so that the
-    texel offsets p - o are small and float32 keeps about 1e-4 pixels), as (9, F) float32
-    coefficients; the homogeneous third coordinate is the camera-frame depth. Other photos: the
-    3D point through the camera model (float64).
+    Pinhole photos: each face's homography ``K [R | t] G_f`` with ``G_f = [[A_f, A_f o_f + b_f],
+    [0, 0, 1]]``, the face's texel -> scene map shifted to its first corner o_f (so that the
+    texel offsets p - o are small and float32 keeps about 1e-4 pixels): one (3, 4) x (4, 3F)
+    product for all faces, kept as (9, F) float32 coefficients; the homogeneous third coordinate
+    is the camera-frame depth. Other photos: the 3D point through the camera model (float64).
     """
 
-    def __init__(self, view: View, A: np.ndarray, b: np.ndarray, origin: np.ndarray, face_ids: np.ndarray):
+    def __init__(self, view: View, A: np.ndarray, b: np.ndarray, origin: tuple[np.ndarray, np.ndarray],
+                 G: np.ndarray):
         self.view = view
         self.ox, self.oy = origin
         self.pinhole = view.is_pinhole
-        sel = face_ids
         if self.pinhole:
-            H = face_homographies(view, A[sel], b[sel])
-            H[:, :, 2] += H[:, :, 0] * self.ox[sel, None] + H[:, :, 1] * self.oy[sel, None]
-            self.coef = np.zeros((9, len(A)), dtype=np.float32)
-            self.coef[:, sel] = H.reshape(-1, 9).T
+            P = view.K @ np.concatenate([view.R, view.t[:, None]], axis=1)
+            n = G.shape[1] // 3
+            self.coef = np.ascontiguousarray((P @ G).reshape(3, n, 3).transpose(0, 2, 1).reshape(9, n),
+                                             dtype=np.float32)
         else:
             self.A, self.b = A, b
 
@@ -358,6 +358,12 @@ class _Baker:
         self.A, self.b = face_affine_maps(vertices, faces, atlas.corner_texel)
         o = atlas.corner_texel[:, 0].astype(np.float32)
         self.origin = (np.ascontiguousarray(o[:, 0]), np.ascontiguousarray(o[:, 1]))
+        # (4, 3F): per face [[A, A o + b], [0, 0, 1]] (texel offsets from o -> homogeneous scene point).
+        G = np.zeros((len(faces), 4, 3))
+        G[:, :3, :2] = self.A
+        G[:, :3, 2] = self.b + np.einsum("fij,fj->fi", self.A, o.astype(np.float64))
+        G[:, 3, 2] = 1.0
+        self.G = np.ascontiguousarray(G.transpose(1, 0, 2).reshape(4, -1))
         self.pages: list[_Page] = []
         self.view_of: list[np.ndarray] = []  # per page (N,) int16 photo painting each texel, -1 none
         self.order: list[np.ndarray] = []  # per page: texels sorted by view_of
@@ -378,11 +384,11 @@ class _Baker:
         inv_sx, inv_sy = np.float32(1.0 / dm.scale[0]), np.float32(1.0 / dm.scale[1])
         keep_z = np.float32(1.0 - self.depth_tolerance)
         face_ids = np.flatnonzero(self.candidates.view[:, rank] == v)
-        maps = _PhotoMaps(view, self.A, self.b, self.origin, face_ids)
+        maps = _PhotoMaps(view, self.A, self.b, self.origin, self.G)
         # Margin around silhouettes: EDGE_MARGIN depth-map pixels plus the radius of the sample's
-        # filter (half its footprint), per face.
+        # filter (half its footprint: the photo's pixels per unit on the face over the texels').
         margin = np.zeros(len(self.faces), dtype=np.float32)
-        foot = photo_density_of(view, self.vertices, self.faces[face_ids]) / self.atlas.texels_per_unit[face_ids]
+        foot = self.candidates.pixels_per_unit[face_ids, rank] / self.atlas.texels_per_unit[face_ids]
         margin[face_ids] = EDGE_MARGIN + 0.5 * foot / float(np.mean(dm.scale))
         out = []
         for page, idx_all in zip(self.pages, per_page):
@@ -461,8 +467,7 @@ class _Baker:
         pyramid = build_pyramid(photo)
         del photo
         per_page = [self.order[p][self.bounds[p][v + 1]:self.bounds[p][v + 2]] for p in range(len(self.pages))]
-        face_ids = np.flatnonzero((self.candidates.view == v).any(axis=1))
-        maps = _PhotoMaps(view, self.A, self.b, self.origin, face_ids)
+        maps = _PhotoMaps(view, self.A, self.b, self.origin, self.G)
         out = []
         for page, idx_all in zip(self.pages, per_page):
             colours = np.zeros((len(idx_all), 3), dtype=np.float32)
