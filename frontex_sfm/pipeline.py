@@ -92,7 +92,8 @@ def texture(scene: Scene, options: TextureOptions | None = None, **overrides) ->
         atlas = build_atlas(vertices, faces, normals, areas, candidates.best,
                             texels_per_unit=density.texels_per_unit, texel_size=texel_size,
                             max_page_size=options.max_page_size, gutter=options.gutter,
-                            strategy=options.chart_strategy, xatlas_max_faces=options.xatlas_max_faces)
+                            strategy=options.chart_strategy, xatlas_max_faces=options.xatlas_max_faces,
+                            charts=density.charts)
         log.info("atlas: %d charts on %d page(s) of %dx%d, %.4g-%.4g units per texel (%s)", atlas.num_charts,
                  len(atlas.page_sizes), *atlas.page_sizes[0], *density.texel_size_range, atlas.strategy)
     with timer.stage("baking"):
@@ -210,10 +211,11 @@ def _density_line(report: dict) -> str:
     if not d:
         return f"texel size {report['texel_size']:.4g} units"
     lo, hi = d["texel_size_range"]
+    line = f"texel size {report['texel_size']:.4g} units"
     if d["mode"] == "fixed":
-        line = f"texel size {report['texel_size']:.4g} units (fixed)"
+        line += " (fixed)"
     else:
-        line = f"texel size {lo:.4g}-{hi:.4g} units per chart (median {report['texel_size']:.4g}, from each chart's photo)"
+        line += f" (median; {lo:.4g}-{hi:.4g} per chart, from each chart's photo)"
     line += f", {100 * d['faces_at_full_resolution']:.0f}% of the seen faces at their photo's full resolution"
     if d["capped"]:
         line += f"; capped: all charts scaled by {d['cap_scale']:.3g} to fit the page limit"

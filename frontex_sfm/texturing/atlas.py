@@ -267,10 +267,11 @@ def shelf_pack(extent: np.ndarray, page_size: int, gutter: int) -> tuple[np.ndar
 
 
 def front_plane_charts(vertices, faces, normals, areas, label, texels_per_unit, max_page_size, gutter,
-                       texel_size: float) -> Atlas:
-    """Charts of connected faces with the same chosen photo and normal bin, on their front planes,
-    each at its faces' density ``texels_per_unit`` (F,) (constant within such a chart)."""
-    chart = proto_charts(faces, normals, label)
+                       texel_size: float, charts: np.ndarray | None = None) -> Atlas:
+    """Charts of connected faces with the same chosen photo and normal bin (``charts``, computed
+    here when None), on their front planes, each at its faces' density ``texels_per_unit`` (F,)
+    (constant within such a chart)."""
+    chart = proto_charts(faces, normals, label) if charts is None else np.asarray(charts, dtype=np.int64)
     tpu = np.asarray(texels_per_unit, dtype=np.float64)
     local = _flatten(vertices, faces, normals, areas, chart, tpu)
     limit = 0.5 * (max_page_size - 2 * gutter - 2)
@@ -306,7 +307,8 @@ def front_plane_charts(vertices, faces, normals, areas, label, texels_per_unit, 
 
 
 def build_atlas(vertices, faces, normals, areas, label, *, texels_per_unit: np.ndarray, texel_size: float,
-                max_page_size: int, gutter: int, strategy: str = "auto", xatlas_max_faces: int = 50000) -> Atlas:
+                max_page_size: int, gutter: int, strategy: str = "auto", xatlas_max_faces: int = 50000,
+                charts: np.ndarray | None = None) -> Atlas:
     """Charts + packing with the chosen strategy (see module docstring).
 
     Args:
@@ -314,6 +316,7 @@ def build_atlas(vertices, faces, normals, areas, label, *, texels_per_unit: np.n
         label: (F,) chosen photo per face (-1 none), used by front_planes.
         texels_per_unit: (F,) density of every face (density.py: constant over the faces of
             one :func:`proto_charts` group). texel_size: the reference texel size, for the record.
+        charts: optional (F,) :func:`proto_charts` of these faces (already computed by density.py).
     """
     texels_per_unit = np.asarray(texels_per_unit, dtype=np.float64)
     if strategy == "auto":
@@ -321,4 +324,4 @@ def build_atlas(vertices, faces, normals, areas, label, *, texels_per_unit: np.n
     if strategy == "xatlas":
         return xatlas_charts(vertices, faces, texels_per_unit, max_page_size, gutter, texel_size)
     return front_plane_charts(vertices, faces, normals, areas, label, texels_per_unit, max_page_size, gutter,
-                              texel_size)
+                              texel_size, charts)

@@ -47,6 +47,8 @@ class TexelDensity:
         texel_size: area-weighted median texel size (scene units) of the seen faces.
         texel_size_range: (finest, coarsest) texel size of the seen faces' charts.
         full_resolution_share: share of the seen faces whose density is at least their photo's.
+        charts: (F,) the :func:`proto_charts` groups (per_chart mode; None for fixed), for the
+            front_planes atlas, which uses the same charts.
     """
 
     texels_per_unit: np.ndarray
@@ -56,6 +58,7 @@ class TexelDensity:
     texel_size: float
     texel_size_range: tuple[float, float]
     full_resolution_share: float
+    charts: np.ndarray | None = None
 
     @property
     def capped(self) -> bool:
@@ -139,10 +142,11 @@ def plan_density(views: list[View], vertices: np.ndarray, faces: np.ndarray, nor
                            "with control points: frontex check --write-aligned).")
     density = photo_density(views, vertices, faces, label)
     seen &= density > 0
+    charts = None
     if texel_size == "auto":
         mode = "per_chart"
-        group = proto_charts(faces, normals, label)
-        _, group = np.unique(group, return_inverse=True)
+        charts = proto_charts(faces, normals, label)
+        group = charts
         weight = np.where(seen, areas, 0.0) + 1e-300
         chart_tpu = _weighted_quantile_per_group(np.where(seen, density, 0.0), weight, group, CHART_QUANTILE)
         steps = np.ceil(np.log2(np.maximum(chart_tpu, 1e-300)) * STEPS_PER_OCTAVE - 1e-9)
@@ -167,4 +171,4 @@ def plan_density(views: list[View], vertices: np.ndarray, faces: np.ndarray, nor
     return TexelDensity(texels_per_unit=tpu, photo_density=density, mode=mode, cap_scale=cap_scale,
                         texel_size=_median_texel_size(tpu[seen], areas[seen]),
                         texel_size_range=(float(sizes.min()), float(sizes.max())),
-                        full_resolution_share=full)
+                        full_resolution_share=full, charts=charts)
