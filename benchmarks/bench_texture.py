@@ -16,8 +16,8 @@ Each run is the whole command as a user runs it (``python -m frontex_sfm colmap 
 --timings``, default options, GLB + WRL + OBJ), in a child process, so its wall time includes
 interpreter start-up, imports and every file written, and its CPU seconds (user + sys) and peak
 resident memory (ru_maxrss) are its own. Then the OBJ it wrote is rendered from two viewpoints no
-photo used and compared with the true texture (PSNR inside the mesh mask); the figure must not
-drop when the code gets faster.
+photo used and compared with the true texture (PSNR inside the mesh mask, 3 x 3 samples per
+pixel); the figure must not drop when the code gets faster.
 
     python benchmarks/bench_texture.py                         # relief, object, building
     python benchmarks/bench_texture.py --scene million          # the 1M-face / 30 x 12 MP run
@@ -47,6 +47,7 @@ TARGETS = {  # scene: (wall seconds, peak GB or None)
     "building": (1.5, None),
     "million": (25.0, 4.0),
 }
+EVAL_SUPERSAMPLE = 3
 DEFAULT_VIEWS = {"relief": 10, "object": 24, "building": 10, "million": 30}
 
 
@@ -150,9 +151,11 @@ def held_out_psnr(name: str, n_views: int, out: Path) -> list[float]:
         base += len(m.vertices)
     figures = []
     for view in eval_views(name):
-        truth, t_mask = render_truth(scene, view, supersample=2)
+        # 3 x 3 samples per pixel for both: a texture finer than the screen is seen filtered, as a
+        # viewer with mipmaps shows it (one sample per pixel would score aliasing, not texture).
+        truth, t_mask = render_truth(scene, view, supersample=EVAL_SUPERSAMPLE)
         ours, o_mask = render_textured(np.vstack(vertices), np.vstack(faces), np.vstack(corner_uvs),
-                                       np.concatenate(face_page), pages, view)
+                                       np.concatenate(face_page), pages, view, supersample=EVAL_SUPERSAMPLE)
         figures.append(psnr(ours, truth, t_mask & o_mask))
     return figures
 

@@ -39,6 +39,7 @@ from .scenes import (
     demo_scene,
     look_at,
     occlusion_scene,
+    telephoto_scene,
 )
 from .texture_fields import FaceFrames, FacadeTexture, SolidTexture, TextureField, bake_atlas
 from .workspace import undistort_photo, write_colmap_workspace, write_scene_mesh
@@ -49,6 +50,7 @@ __all__ = [
     "building_scene", "camera_rays", "cast_pixels", "curved_scene", "demo_scene", "empty_pixel_hits",
     "look_at", "occlusion_scene", "relief_scene",
     "pixel_samples", "psnr", "render_photo", "render_photos", "render_projective", "render_textured",
-    "render_truth", "rescaled_view", "sharpness", "ssim", "undistort_photo", "write_colmap_workspace",
+    "render_truth", "rescaled_view", "sharpness", "ssim", "telephoto_scene", "undistort_photo",
+    "write_colmap_workspace",
     "write_scene_mesh",
 ]
