@@ -8,7 +8,14 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
+
+# One BLAS thread, set before numpy loads: the pipeline runs its own threads (--threads), and
+# OpenBLAS's threads on the many small (N, 3) x (3, 3) products spin against them and against
+# other processes (measured 10-50x slower per product on a loaded 2-core machine). The user's
+# own setting wins.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 from .errors import FrontexError
 from .progress import setup_logging
