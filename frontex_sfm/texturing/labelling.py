@@ -62,37 +62,55 @@ class _Energy:
         self.pairs = pairs
         self.weight = seam_cost * edge_px  # (E,)
         self.colour = face_colour  # (F, K, 3) levelled face means per candidate, or None
+        self._colour64 = None if face_colour is None else np.asarray(face_colour, dtype=np.float64)
         self.colour_scale = colour_scale
+
+    def column(self, faces: np.ndarray | None, label) -> np.ndarray:
+        """(N,) int64 candidate column k with ``view[f, k] == label`` of faces (N,) (None: all),
+        -1 where the photo is not a candidate; ``label`` one photo or one per face."""
+        view = self.view if faces is None else self.view[faces]
+        label = np.asarray(label)
+        out = np.full(len(view), -1, dtype=np.int64)
+        # Candidates of a face are distinct photos: at most one column matches.
+        for k in range(view.shape[1] - 1, -1, -1):
+            out[view[:, k] == label] = k
+        out[np.broadcast_to(label < 0, out.shape)] = -1
+        return out
+
+    def colour_at(self, faces: np.ndarray, column: np.ndarray) -> np.ndarray:
+        """(N, 3) float64 colour of faces (N,) in their candidate ``column`` (N,) (NaN: -1)."""
+        out = self._colour64[faces, np.maximum(column, 0)]
+        out[column < 0] = np.nan
+        return out
 
     def data_cost(self, faces: np.ndarray, label: np.ndarray) -> np.ndarray:
         """D_f(label_f) for faces (N,) and photos label (N,); inf where not a candidate."""
-        match = self.view[faces] == label[:, None]
-        cost = np.where(match, self.data[faces], np.inf).min(axis=1)
-        return cost
+        k = self.column(faces, label)
+        return np.where(k >= 0, self.data[faces, np.maximum(k, 0)], np.inf)
 
-    def _edge_colour(self, edges: np.ndarray, label: np.ndarray) -> np.ndarray:
+    def edge_colour(self, edges: np.ndarray, label: np.ndarray) -> np.ndarray:
         """(N, 3) colour photo ``label`` shows along edges ``edges``: the mean of the two faces'
         colours in that photo where known; NaN if neither is."""
         f, g = self.pairs[edges, 0], self.pairs[edges, 1]
-        cf = _lookup(self.view, self.colour, f, label)
-        cg = _lookup(self.view, self.colour, g, label)
-        both = np.stack([cf, cg])
-        n = np.isfinite(both[..., 0]).sum(axis=0)
-        s = np.nansum(both, axis=0)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            return np.where(n[:, None] > 0, s / np.maximum(n, 1)[:, None], np.nan)
+        return _mean_known(self.colour_at(f, self.column(f, label)), self.colour_at(g, self.column(g, label)))
 
     def smooth_cost(self, edges: np.ndarray, la: np.ndarray, lb: np.ndarray) -> np.ndarray:
         """V_fg(la, lb) for edges (N,) with labels la of the first face, lb of the second."""
-        factor = np.ones(len(edges))
-        differ = la != lb
-        if self.colour is not None and differ.any():
-            e = edges[differ]
-            d = np.abs(self._edge_colour(e, la[differ]) - self._edge_colour(e, lb[differ])).max(axis=1)
-            # Unknown colour (neither face seen at its samples): the middle of the range.
-            d = np.where(np.isfinite(d), np.minimum(d / self.colour_scale, COLOUR_CAP), COLOUR_CAP / 2)
-            factor[differ] += d
-        return np.where(differ, self.weight[edges] * factor, 0.0)
+        if self.colour is None:
+            return self.smooth_from_colours(edges, la != lb, None, None)
+        return self.smooth_from_colours(edges, la != lb, self.edge_colour(edges, la), self.edge_colour(edges, lb))
+
+    def smooth_from_colours(self, edges: np.ndarray, differ: np.ndarray, ca: np.ndarray | None,
+                            cb: np.ndarray | None) -> np.ndarray:
+        """V_fg for edges (N,) whose two labels differ where ``differ`` (N,), from the colours
+        (N, 3) the two photos show along each edge (:meth:`edge_colour`; None without colours)."""
+        if self.colour is None:
+            return np.where(differ, self.weight[edges], 0.0)
+        with np.errstate(invalid="ignore"):
+            d = np.abs(ca - cb).max(axis=1)
+        # Unknown colour (neither face seen at its samples): the middle of the range.
+        d = np.where(np.isfinite(d), np.minimum(d / self.colour_scale, COLOUR_CAP), COLOUR_CAP / 2)
+        return np.where(differ, self.weight[edges] * (1.0 + d), 0.0)
 
     def total(self, label: np.ndarray) -> float:
         all_faces = np.arange(len(label))
@@ -103,58 +121,62 @@ class _Energy:
         return float(d + v)
 
 
-def _lookup(view: np.ndarray, colour: np.ndarray, faces: np.ndarray, label: np.ndarray) -> np.ndarray:
-    """colour[f, k] for the column k where view[f, k] == label (NaN if label is not a candidate)."""
-    match = view[faces] == label[:, None]
-    k = np.argmax(match, axis=1)
-    out = colour[faces, k].astype(np.float64)
-    out[~match.any(axis=1)] = np.nan
-    return out
+def _mean_known(cf: np.ndarray, cg: np.ndarray) -> np.ndarray:
+    """Mean of two (N, 3) colours where both are known, the known one where one is, NaN else."""
+    n = np.isfinite(cf[:, 0]).astype(np.int64) + np.isfinite(cg[:, 0])
+    s = np.where(np.isnan(cf), 0.0, cf) + np.where(np.isnan(cg), 0.0, cg)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(n[:, None] > 0, s / np.maximum(n, 1)[:, None], np.nan)
 
 
 def _expand(energy: _Energy, label: np.ndarray, alpha: int) -> np.ndarray | None:
     """One alpha-expansion move: the new labelling, or None if no face switches."""
     view, pairs = energy.view, energy.pairs
-    var_mask = (view == alpha).any(axis=1) & (label != alpha) & (label >= 0)
+    at_alpha = energy.column(None, alpha)  # candidate column of alpha and of the current photo
+    current = energy.column(None, label)
+    var_mask = (at_alpha >= 0) & (label != alpha) & (label >= 0)
     var = np.flatnonzero(var_mask)
     if len(var) == 0:
         return None
     node = np.full(len(label), -1, dtype=np.int64)
     node[var] = np.arange(len(var))
-    alpha_arr = np.full(len(var), alpha, dtype=label.dtype)
-    cost0 = energy.data_cost(var, label[var])  # keep the current photo
-    cost1 = energy.data_cost(var, alpha_arr)  # switch to alpha
+    cost0 = np.where(current[var] >= 0, energy.data[var, np.maximum(current[var], 0)], np.inf)  # keep
+    cost1 = energy.data[var, at_alpha[var]]  # switch to alpha
     # Edges with at least one variable end (both ends must be seen faces).
     ok = (label[pairs[:, 0]] >= 0) & (label[pairs[:, 1]] >= 0)
     vf, vg = var_mask[pairs[:, 0]], var_mask[pairs[:, 1]]
-    e_both = np.flatnonzero(ok & vf & vg)
-    e_one = np.flatnonzero(ok & (vf ^ vg))
+    edges = np.flatnonzero(ok & (vf | vg))
+    f, h = pairs[edges, 0], pairs[edges, 1]
+    lf, lh = label[f], label[h]
+    # The three seam costs every such edge can take, V(lf, lh), V(lf, alpha) and V(alpha, lh),
+    # from the colours photos lf, lh and alpha show along the edge, each looked up once.
+    if energy.colour is not None:
+        c_f = _mean_known(energy.colour_at(f, current[f]), energy.colour_at(h, energy.column(h, lf)))
+        c_h = _mean_known(energy.colour_at(f, energy.column(f, lh)), energy.colour_at(h, current[h]))
+        c_a = _mean_known(energy.colour_at(f, at_alpha[f]), energy.colour_at(h, at_alpha[h]))
+    else:
+        c_f = c_h = c_a = None
+    A = energy.smooth_from_colours(edges, lf != lh, c_f, c_h)
+    B = energy.smooth_from_colours(edges, lf != alpha, c_f, c_a)
+    C = energy.smooth_from_colours(edges, lh != alpha, c_a, c_h)
+    one = vf[edges] ^ vg[edges]
     # One variable end: a unary term of that face.
-    if len(e_one):
-        f_is_var = vf[e_one]
-        v_face = np.where(f_is_var, pairs[e_one, 0], pairs[e_one, 1])
-        fixed = np.where(f_is_var, pairs[e_one, 1], pairs[e_one, 0])
-        lv, lfix = label[v_face], label[fixed]
-        a_arr = np.full(len(e_one), alpha, dtype=label.dtype)
-        # V is symmetric in its labels up to the edge's orientation; keep the orientation.
-        keep = np.where(f_is_var, energy.smooth_cost(e_one, lv, lfix), energy.smooth_cost(e_one, lfix, lv))
-        switch = np.where(f_is_var, energy.smooth_cost(e_one, a_arr, lfix), energy.smooth_cost(e_one, lfix, a_arr))
-        np.add.at(cost0, node[v_face], keep)
-        np.add.at(cost1, node[v_face], switch)
+    if one.any():
+        f_is_var = vf[edges[one]]
+        v_face = np.where(f_is_var, f[one], h[one])
+        np.add.at(cost0, node[v_face], A[one])
+        np.add.at(cost1, node[v_face], np.where(f_is_var, C[one], B[one]))
     g = maxflow.Graph[float]()
     g.add_nodes(len(var))
-    if len(e_both):
-        f, h = pairs[e_both, 0], pairs[e_both, 1]
-        a_arr = np.full(len(e_both), alpha, dtype=label.dtype)
-        A = energy.smooth_cost(e_both, label[f], label[h])
-        B = energy.smooth_cost(e_both, label[f], a_arr)
-        C = energy.smooth_cost(e_both, a_arr, label[h])
+    both = ~one
+    if both.any():
+        fb, hb, Ab, Cb = f[both], h[both], A[both], C[both]
         # E(x_f, x_h) = A + (C - A) x_f - C x_h + k (1 - x_f) x_h with k = B + C - A >= 0 for a
         # metric (clamped at 0 against rounding).
-        k = np.maximum(B + C - A, 0.0)
-        np.add.at(cost1, node[f], C - A)
-        np.add.at(cost1, node[h], -C)
-        g.add_edges(node[f], node[h], k, np.zeros_like(k))
+        k = np.maximum(B[both] + Cb - Ab, 0.0)
+        np.add.at(cost1, node[fb], Cb - Ab)
+        np.add.at(cost1, node[hb], -Cb)
+        g.add_edges(node[fb], node[hb], k, np.zeros_like(k))
     m = np.minimum(cost0, cost1)
     ids = np.arange(len(var))
     # A node in the sink segment (x = 1, alpha) pays its source capacity.
