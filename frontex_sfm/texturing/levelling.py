@@ -84,12 +84,70 @@ class ColourCorrection:
                 for i, name in enumerate(names)} | {"knots": self.knots.tolist()}
 
 
-def _hat_basis(x: np.ndarray, knots: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Linear-interpolation basis: x (M,) -> (index (M, 2), weight (M, 2)) into the knots."""
+def _knot_interval(x: np.ndarray, knots: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """x (M,) -> knot interval j (M,) and position s (M,) in [0, 1] inside it: the
+    linear-interpolation basis has weight 1 - s at knot j and s at knot j + 1."""
     j = np.clip(np.searchsorted(knots, x, side="right") - 1, 0, len(knots) - 2)
     a = (x - knots[j]) / (knots[j + 1] - knots[j])
-    a = np.clip(a, 0.0, 1.0)
+    return j, np.clip(a, 0.0, 1.0)
+
+
+def _hat_basis(x: np.ndarray, knots: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Linear-interpolation basis: x (M,) -> (index (M, 2), weight (M, 2)) into the knots."""
+    j, a = _knot_interval(x, knots)
     return np.stack([j, j + 1], axis=1), np.stack([1.0 - a, a], axis=1)
+
+
+class _PairSystem:
+    """The pair equations ``f_a(x_a) - f_b(x_b) = 0`` of one channel, linear in the knot values
+    (unknown ``photo * n_knots + knot``). Row r reads knots j, j+1 of photo a with hat weights
+    (1 - s, s) and knots k, k+1 of photo b with (1 - t, t) (:func:`_knot_interval`). Rows with the same (a, j, b, k) form
+    a group (at most (n_views (n_knots - 1))^2 of them) whose share of the normal matrix
+    ``A^T W A`` follows from six weighted sums (of 1, s, s^2, t, t^2, s t), so every reweighting
+    round is six bincounts over the rows instead of a sparse product.
+    """
+
+    def __init__(self, a: np.ndarray, j: np.ndarray, s: np.ndarray, b: np.ndarray, k: np.ndarray,
+                 t: np.ndarray, n_views: int, n_knots: int):
+        self.n = n_views * n_knots
+        self.s, self.t = s, t
+        side = n_views * (n_knots - 1)
+        key = (a * (n_knots - 1) + j) * side + b * (n_knots - 1) + k
+        if side * side <= 4 * len(key) + 1024:  # group ids by a table over all keys (no sort)
+            present = np.bincount(key, minlength=side * side) > 0
+            keys = np.flatnonzero(present)
+            self.group = (np.cumsum(present) - 1)[key]
+        else:
+            keys, self.group = np.unique(key, return_inverse=True)
+        (pa, pj), (pb, pk) = np.divmod(keys // side, n_knots - 1), np.divmod(keys % side, n_knots - 1)
+        self.ca, self.cb = pa * n_knots + pj, pb * n_knots + pk  # (G,) first column of each side
+        self.st = self.s * self.t
+        self.ss, self.tt = self.s * self.s, self.t * self.t
+
+    def normal_matrix(self, weight: np.ndarray) -> np.ndarray:
+        """(n, n) ``A^T diag(weight) A``."""
+        G = len(self.ca)
+        sums = [np.bincount(self.group, weights=weight * v if v is not None else weight, minlength=G)
+                for v in (None, self.s, self.ss, self.t, self.tt, self.st)]
+        w, s, ss, t, tt, st = sums
+        ca, cb = self.ca, self.cb
+        # Row values (1 - s, s, -(1 - t), -t) at columns (ca, ca + 1, cb, cb + 1).
+        diagonal = [(ca, w - 2 * s + ss), (ca + 1, ss), (cb, w - 2 * t + tt), (cb + 1, tt)]
+        off = [(ca, ca + 1, s - ss), (cb, cb + 1, t - tt), (ca, cb, -(w - s - t + st)), (ca, cb + 1, -(t - st)),
+               (ca + 1, cb, -(s - st)), (ca + 1, cb + 1, -st)]
+        out = np.zeros((self.n, self.n))
+        for i, v in diagonal:
+            np.add.at(out, (i, i), v)
+        for i, j, v in off:
+            np.add.at(out, (i, j), v)
+            np.add.at(out, (j, i), v)
+        return out
+
+    def residual(self, x: np.ndarray) -> np.ndarray:
+        """(P,) ``A x``: f_a(x_a) - f_b(x_b) for the knot values x (n,)."""
+        ca, cb = self.ca, self.cb
+        base = (x[ca] - x[cb])[self.group]
+        return base + self.s * (x[ca + 1] - x[ca])[self.group] - self.t * (x[cb + 1] - x[cb])[self.group]
 
 
 def pair_equations(colours: FaceColours, candidates: ViewCandidates, max_samples: int = 300_000,
@@ -150,12 +208,8 @@ def estimate_levelling(colours: FaceColours, candidates: ViewCandidates, n_views
         a, b = va[ok], vb[ok]
         if len(a) == 0:
             continue
-        ia, wa = _hat_basis(ca[ok, c], knots)
-        ib, wb = _hat_basis(cb[ok, c], knots)
-        rows = np.repeat(np.arange(len(a)), 4)
-        cols = np.concatenate([a[:, None] * n_knots + ia, b[:, None] * n_knots + ib], axis=1).ravel()
-        vals = np.concatenate([wa, -wb], axis=1).ravel()
-        A = sp.csr_matrix((vals, (rows, cols)), shape=(len(a), n_unknown))
+        system = _PairSystem(a, *_knot_interval(ca[ok, c], knots), b, *_knot_interval(cb[ok, c], knots),
+                             n_views, n_knots)
         used = np.bincount(np.concatenate([a, b]), minlength=n_views) > 0
         free = np.repeat(used, n_knots)
         # Anchor: for every knot the mean over the used photos is the identity (hard, via KKT).
@@ -165,7 +219,7 @@ def estimate_levelling(colours: FaceColours, candidates: ViewCandidates, n_views
         weight = np.ones(len(a))
         w = identity.copy()
         for it in range(iterations):
-            AtA = (A.T @ sp.diags(weight) @ A).toarray()
+            AtA = system.normal_matrix(weight)
             scale = max(np.trace(AtA) / max(free.sum(), 1), 1e-9)  # mean data weight per unknown
             # The pull toward the identity is proportional to each unknown's own data weight:
             # without it, noisy pairs make shrinking every curve toward a constant (and one
@@ -184,7 +238,7 @@ def estimate_levelling(colours: FaceColours, candidates: ViewCandidates, n_views
             kkt = np.block([[M, C.T], [C, np.zeros((n_knots, n_knots))]])
             sol = np.linalg.solve(kkt, np.concatenate([rhs, knots]))
             w = sol[:n_unknown]
-            r = A @ w
+            r = system.residual(w)
             mad = 1.4826 * np.median(np.abs(r))
             cauchy = max(2.5 * mad, 2.0)
             weight = 1.0 / (1.0 + (r / cauchy) ** 2)
