@@ -7,9 +7,20 @@ import numpy as np
 
 def face_adjacency(faces: np.ndarray) -> np.ndarray:
     """(E, 2) pairs of faces that share an edge (non-manifold edges give every pair)."""
-    edges = np.sort(faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
+    return face_adjacency_edges(faces)[0]
+
+
+def face_adjacency_edges(faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Pairs of faces that share an edge, (E, 2) as :func:`face_adjacency`, and the edge's two
+    vertices (E, 2), lower index first."""
+    faces = np.asarray(faces, dtype=np.int64)
+    corners = faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
+    lo, hi = corners.min(axis=1), corners.max(axis=1)
     owner = np.repeat(np.arange(len(faces)), 3)
-    order = np.lexsort((edges[:, 1], edges[:, 0]))
-    edges, owner = edges[order], owner[order]
-    same = (edges[1:] == edges[:-1]).all(axis=1)
-    return np.stack([owner[:-1][same], owner[1:][same]], axis=1)
+    n = int(faces.max()) + 1 if len(faces) else 1
+    # One int64 key per edge: a stable argsort of it is the lexicographic order (lo, hi).
+    order = np.argsort(lo * n + hi, kind="stable") if n < 2**31 else np.lexsort((hi, lo))
+    lo, hi, owner = lo[order], hi[order], owner[order]
+    same = (lo[1:] == lo[:-1]) & (hi[1:] == hi[:-1])
+    pairs = np.stack([owner[:-1][same], owner[1:][same]], axis=1)
+    return pairs, np.stack([lo[:-1][same], hi[:-1][same]], axis=1)

@@ -36,7 +36,7 @@ def photo_outliers(colours: FaceColours, levelled: np.ndarray, candidates: ViewC
         return out
     c = levelled[tested]
     v = valid[tested]
-    median = np.nanmedian(np.where(v[:, :, None], c, np.nan), axis=1)  # (T, 3)
+    median = _median_of_valid(c, v)  # (T, 3)
     off = (np.abs(c - median[:, None, :]).max(axis=2) > threshold) & v  # (T, K)
     face = colours.face[tested]
     for k in range(K):
@@ -48,6 +48,17 @@ def photo_outliers(colours: FaceColours, levelled: np.ndarray, candidates: ViewC
     left = (has & ~out).sum(axis=1)
     out[left == 0] = False
     return out & has
+
+
+def _median_of_valid(colour: np.ndarray, valid: np.ndarray) -> np.ndarray:
+    """Per-channel median (T, 3) over the valid (T, K) of colours (T, K, 3), every row with at
+    least one valid: ``np.nanmedian`` over K's few columns by one sort (NaN sorts last), the
+    same values, several times faster than its masked-array path."""
+    s = np.sort(np.where(valid[:, :, None], colour, np.nan), axis=1)
+    n = valid.sum(axis=1)
+    lo = np.take_along_axis(s, ((n - 1) // 2)[:, None, None], axis=1)[:, 0]
+    hi = np.take_along_axis(s, (n // 2)[:, None, None], axis=1)[:, 0]
+    return (lo + hi) * np.asarray(0.5, dtype=colour.dtype)
 
 
 def drop_candidates(candidates: ViewCandidates, rejected: np.ndarray) -> tuple[ViewCandidates, np.ndarray]:

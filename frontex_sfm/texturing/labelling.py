@@ -27,7 +27,8 @@ from __future__ import annotations
 import maxflow
 import numpy as np
 
-from .adjacency import face_adjacency
+from .adjacency import face_adjacency_edges
+from .superfaces import build_superfaces, patch_faces
 from ..progress import log
 from .view_selection import ViewCandidates
 
@@ -40,14 +41,8 @@ def shared_edges(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, n
     Returns:
         pairs: (E, 2) int64 face indices; length: (E,) float64 scene units.
     """
-    pairs = face_adjacency(faces)
-    fa, fb = faces[pairs[:, 0]], faces[pairs[:, 1]]
-    common = (fa[:, :, None] == fb[:, None, :]).any(axis=2)  # (E, 3) corners of fa also in fb
-    # The two shared corners: first and last True of each row.
-    first = np.argmax(common, axis=1)
-    last = 2 - np.argmax(common[:, ::-1], axis=1)
-    rows = np.arange(len(pairs))
-    length = np.linalg.norm(vertices[fa[rows, first]] - vertices[fa[rows, last]], axis=1)
+    pairs, edge = face_adjacency_edges(faces)
+    length = np.linalg.norm(vertices[edge[:, 0]] - vertices[edge[:, 1]], axis=1)
     return pairs.astype(np.int64), length
 
 
@@ -113,12 +108,21 @@ class _Energy:
         return np.where(differ, self.weight[edges] * (1.0 + d), 0.0)
 
     def total(self, label: np.ndarray) -> float:
-        all_faces = np.arange(len(label))
         seen = label >= 0
-        d = self.data_cost(all_faces[seen], label[seen]).sum()
-        e = np.flatnonzero(seen[self.pairs[:, 0]] & seen[self.pairs[:, 1]])
-        v = self.smooth_cost(e, label[self.pairs[e, 0]], label[self.pairs[e, 1]]).sum()
-        return float(d + v)
+        current = self.column(None, label)
+        d = self.data[seen, current[seen]].sum()
+        f, g = self.pairs[:, 0], self.pairs[:, 1]
+        e = np.flatnonzero(seen[f] & seen[g] & (label[f] != label[g]))  # edges of equal photos cost 0
+        f, g = f[e], g[e]
+        lf, lg = label[f], label[g]
+        differ = np.ones(len(e), dtype=bool)
+        if self.colour is None:
+            v = self.smooth_from_colours(e, differ, None, None)
+        else:
+            c_f = _mean_known(self.colour_at(f, current[f]), self.colour_at(g, self.column(g, lf)))
+            c_g = _mean_known(self.colour_at(f, self.column(f, lg)), self.colour_at(g, current[g]))
+            v = self.smooth_from_colours(e, differ, c_f, c_g)
+        return float(d + v.sum())
 
 
 def _mean_known(cf: np.ndarray, cg: np.ndarray) -> np.ndarray:
@@ -129,12 +133,15 @@ def _mean_known(cf: np.ndarray, cg: np.ndarray) -> np.ndarray:
         return np.where(n[:, None] > 0, s / np.maximum(n, 1)[:, None], np.nan)
 
 
-def _expand(energy: _Energy, label: np.ndarray, alpha: int) -> np.ndarray | None:
-    """One alpha-expansion move: the new labelling, or None if no face switches."""
+def _expand(energy: _Energy, label: np.ndarray, alpha: int, free: np.ndarray | None = None) -> np.ndarray | None:
+    """One alpha-expansion move: the new labelling, or None if no face switches. With ``free``
+    (F,) bool only those faces may switch (the others keep their photo)."""
     view, pairs = energy.view, energy.pairs
     at_alpha = energy.column(None, alpha)  # candidate column of alpha and of the current photo
     current = energy.column(None, label)
     var_mask = (at_alpha >= 0) & (label != alpha) & (label >= 0)
+    if free is not None:
+        var_mask &= free
     var = np.flatnonzero(var_mask)
     if len(var) == 0:
         return None
@@ -190,11 +197,22 @@ def _expand(energy: _Energy, label: np.ndarray, alpha: int) -> np.ndarray | None
     return new
 
 
+COARSE_MIN_FACES = 20_000  # from this many faces on, the graph is cut over patches first
+PATCH_FACES = 16  # about this many faces per patch
+BAND_RINGS = 3  # the face-level pass frees faces this many rings around the patch-level seams
+
+
 def graphcut_labels(vertices: np.ndarray, faces: np.ndarray, candidates: ViewCandidates, *,
                     seam_cost: float = 2.0, colour_scale: float = 10.0, face_colour: np.ndarray | None = None,
                     max_cycles: int = 2, pairs: np.ndarray | None = None,
-                    edge_length: np.ndarray | None = None) -> np.ndarray:
+                    edge_length: np.ndarray | None = None, coarse_min_faces: int = COARSE_MIN_FACES) -> np.ndarray:
     """The photo of every face by alpha-expansion (module docstring).
+
+    On meshes of ``coarse_min_faces`` faces or more, coarse to fine: the same energy is first
+    minimised over patches of about PATCH_FACES faces (superfaces.py), each face takes its
+    patch's photo where that photo sees it (else its best photo), and the face-level moves then
+    free only the faces within BAND_RINGS rings of a seam or of such a face. The result's energy
+    is never above the per-face best's (the better of the two starts is kept).
 
     Args:
         vertices: (V, 3); faces: (F, 3); candidates: from select_views (rejected photos removed).
@@ -204,6 +222,7 @@ def graphcut_labels(vertices: np.ndarray, faces: np.ndarray, candidates: ViewCan
             (face_colours.FaceColours.face_means), or None for a plain Potts term.
         max_cycles: at most this many rounds of moves over all photos.
         pairs, edge_length: from :func:`shared_edges` if already computed.
+        coarse_min_faces: meshes with fewer faces are cut at face level only.
 
     Returns:
         (F,) int32 photo index per face (-1 for faces no photo sees).
@@ -213,23 +232,76 @@ def graphcut_labels(vertices: np.ndarray, faces: np.ndarray, candidates: ViewCan
     ppu = candidates.pixels_per_unit[:, 0].astype(np.float64)
     edge_px = edge_length * 0.5 * (ppu[pairs[:, 0]] + ppu[pairs[:, 1]])
     energy = _Energy(candidates, pairs, edge_px, face_colour, seam_cost, colour_scale)
-    label = candidates.view[:, 0].astype(np.int32).copy()
-    photos = np.unique(candidates.view[candidates.view >= 0]).tolist()
-    e0 = energy.total(label)
+    best = candidates.view[:, 0].astype(np.int32).copy()
+    e0 = energy.total(best)
+    label, free = best, None
+    if len(faces) >= coarse_min_faces:
+        patch = patch_faces(vertices, faces, pairs, PATCH_FACES)
+        coarse = build_superfaces(patch, candidates, face_colour, pairs, edge_px)
+        c_energy = _Energy(coarse.candidates, coarse.pairs, coarse.edge_px, coarse.colour, seam_cost, colour_scale)
+        c_label = _expansions(c_energy, coarse.candidates.view[:, 0].astype(np.int32), max_cycles)
+        label = c_label[patch]
+        unseen = energy.column(None, label) < 0
+        label = np.where(unseen, best, label).astype(np.int32)
+        if energy.total(label) > e0:
+            label = best
+        # Faces near a patch-level seam or not seen by their patch's photo, and their rings.
+        free = unseen | (best < 0)
+        differ = label[pairs[:, 0]] != label[pairs[:, 1]]
+        free[pairs[differ].ravel()] = True
+        for _ in range(BAND_RINGS):
+            grow = free[pairs[:, 0]] != free[pairs[:, 1]]
+            free[pairs[grow].ravel()] = True
+        log.debug("graph cut: %d patches, %d of %d faces free at face level", len(c_label), int(free.sum()),
+                  len(faces))
+    if free is None:
+        label = _expansions(energy, label, max_cycles)
+    else:
+        label = _band_expansions(candidates, pairs, edge_px, face_colour, seam_cost, colour_scale, label, free,
+                                 max_cycles)
+    e = energy.total(label)
+    log.info("graph-cut labelling: energy %.4g -> %.4g (per-face best), %d faces changed photo",
+             e0, e, int((label != candidates.view[:, 0]).sum()))
+    return label
+
+
+def _band_expansions(candidates: ViewCandidates, pairs: np.ndarray, edge_px: np.ndarray,
+                     face_colour: np.ndarray | None, seam_cost: float, colour_scale: float, label: np.ndarray,
+                     free: np.ndarray, max_cycles: int) -> np.ndarray:
+    """Expansion moves in which only the ``free`` faces may switch, solved on the sub-problem of
+    the free faces, their fixed neighbours and the edges at free faces (edges between two fixed
+    faces cost the same in every move), so a move costs in proportion to the band, not the mesh."""
+    at_free = free[pairs[:, 0]] | free[pairs[:, 1]]
+    sub_pairs = pairs[at_free]
+    keep = free.copy()
+    keep[sub_pairs.ravel()] = True
+    faces = np.flatnonzero(keep)
+    index = np.full(len(free), -1, dtype=np.int64)
+    index[faces] = np.arange(len(faces))
+    sub = ViewCandidates(view=candidates.view[faces], score=candidates.score[faces],
+                         pixels_per_unit=candidates.pixels_per_unit[faces])
+    energy = _Energy(sub, index[sub_pairs], edge_px[at_free], None if face_colour is None else face_colour[faces],
+                     seam_cost, colour_scale)
+    out = label.copy()
+    out[faces] = _expansions(energy, label[faces], max_cycles, free[faces])
+    return out
+
+
+def _expansions(energy: _Energy, label: np.ndarray, max_cycles: int, free: np.ndarray | None = None) -> np.ndarray:
+    """Alpha-expansion moves for every photo, repeated until none changes a label (or max_cycles)."""
+    photos = np.unique(energy.view[energy.view >= 0]).tolist()
+    label = label.copy()
     for cycle in range(max_cycles):
         changed = 0
         for alpha in photos:
             # An exact min cut never raises E (keeping every label is one of the cuts).
-            new = _expand(energy, label, int(alpha))
+            new = _expand(energy, label, int(alpha), free)
             if new is not None:
                 changed += int((new != label).sum())
                 label = new
-        log.debug("graph cut cycle %d: %d face switches", cycle + 1, changed)
+        log.debug("graph cut cycle %d: %d switches", cycle + 1, changed)
         if changed == 0:
             break
-    e = energy.total(label)
-    log.info("graph-cut labelling: energy %.4g -> %.4g (per-face best), %d faces changed photo",
-             e0, e, int((label != candidates.view[:, 0]).sum()))
     return label
 
 

@@ -30,6 +30,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from .face_colours import FaceColours
+from .grouping import group_keys
 from ..progress import log
 from .view_selection import ViewCandidates
 
@@ -113,12 +114,7 @@ class _PairSystem:
         self.s, self.t = s, t
         side = n_views * (n_knots - 1)
         key = (a * (n_knots - 1) + j) * side + b * (n_knots - 1) + k
-        if side * side <= 4 * len(key) + 1024:  # group ids by a table over all keys (no sort)
-            present = np.bincount(key, minlength=side * side) > 0
-            keys = np.flatnonzero(present)
-            self.group = (np.cumsum(present) - 1)[key]
-        else:
-            keys, self.group = np.unique(key, return_inverse=True)
+        keys, self.group = group_keys(key, side * side)
         (pa, pj), (pb, pk) = np.divmod(keys // side, n_knots - 1), np.divmod(keys % side, n_knots - 1)
         self.ca, self.cb = pa * n_knots + pj, pb * n_knots + pk  # (G,) first column of each side
         self.st = self.s * self.t

@@ -1,0 +1,112 @@
+"""Super-faces: small connected patches of faces, for the coarse level of the seam-aware labelling.
+
+On a dense mesh (hundreds of thousands of faces, each a few photo pixels) the labelling's regions
+are thousands of faces wide, so the graph cut is solved first over patches of about
+``target`` faces and then refined over single faces near the patches' seams (labelling.py).
+
+A patch is a connected set of faces (through shared edges) whose centroids fall in one cell of a
+regular grid and whose normals point to the same one of the six axis directions: the cell side is
+``sqrt(target x mean face area)``, so a cell that a surface crosses holds about ``target`` faces;
+the normal test keeps the two sides of a thin wall (seen by different photos) apart.
+
+A patch's problem has the form of a face's: its score for a photo is the sum of its faces' scores
+(0 for faces that photo does not see), its K best photos are its candidates, its colour in a photo
+is the mean of its faces' colours there, and two patches share the sum of the photo-pixel lengths
+of the face edges between them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
+
+from .grouping import group_keys
+from .view_selection import ViewCandidates
+
+
+@dataclass
+class SuperFaces:
+    """Patches of faces and the labelling problem over them.
+
+    Attributes:
+        patch: (F,) int64 patch of every face.
+        candidates: the patches' candidate photos (view, score; pixels_per_unit unused, 0).
+        colour: (P, K, 3) float32 mean colour of each patch in each candidate photo (NaN: unknown),
+            or None.
+        pairs: (E', 2) int64 adjacent patches; edge_px: (E',) float64 photo pixels of edge between.
+    """
+
+    patch: np.ndarray
+    candidates: ViewCandidates
+    colour: np.ndarray | None
+    pairs: np.ndarray
+    edge_px: np.ndarray
+
+
+def patch_faces(vertices: np.ndarray, faces: np.ndarray, pairs: np.ndarray, target: int = 16) -> np.ndarray:
+    """(F,) int64 patch index of every face (module docstring), patches numbered in order of
+    their first face (deterministic)."""
+    tri = vertices[faces]
+    centroid = tri.mean(axis=1)
+    cross = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    mean_area = max(0.5 * float(np.linalg.norm(cross, axis=1).mean()), 1e-300)
+    side = np.sqrt(target * mean_area)
+    cell = np.floor((centroid - centroid.min(axis=0)) / side).astype(np.int64)
+    axis = np.argmax(np.abs(cross), axis=1)
+    direction = 2 * axis + (cross[np.arange(len(faces)), axis] < 0)
+    dims = cell.max(axis=0) + 1
+    key = ((cell[:, 0] * dims[1] + cell[:, 1]) * dims[2] + cell[:, 2]) * 6 + direction
+    inside = key[pairs[:, 0]] == key[pairs[:, 1]]
+    a, b = pairs[inside, 0], pairs[inside, 1]
+    graph = sp.coo_matrix((np.ones(len(a)), (a, b)), shape=(len(faces), len(faces))).tocsr()
+    _, patch = connected_components(graph, directed=False)
+    return patch.astype(np.int64)
+
+
+def build_superfaces(patch: np.ndarray, candidates: ViewCandidates, face_colour: np.ndarray | None,
+                     pairs: np.ndarray, edge_px: np.ndarray) -> SuperFaces:
+    """The labelling problem over the patches ``patch`` (F,) of faces (module docstring)."""
+    n_patch = int(patch.max()) + 1 if len(patch) else 0
+    view = candidates.view
+    F, K = view.shape
+    n_photos = int(view.max()) + 1 if (view >= 0).any() else 1
+    rows, ks = np.nonzero(view >= 0)
+    key = patch[rows] * n_photos + view[rows, ks]
+    keys, inverse = group_keys(key, n_patch * n_photos)
+    score = np.bincount(inverse, weights=candidates.score[rows, ks].astype(np.float64), minlength=len(keys))
+    owner, photo = keys // n_photos, keys % n_photos
+    # The K best photos of every patch, best first (ties: lower photo index first).
+    order = np.lexsort((photo, -score, owner))
+    owner_o = owner[order]
+    start = np.searchsorted(owner_o, np.arange(n_patch))
+    rank = np.arange(len(order)) - start[owner_o]
+    keep = rank < K
+    sel, r, o = order[keep], rank[keep], owner_o[keep]
+    p_view = np.full((n_patch, K), -1, dtype=np.int32)
+    p_score = np.zeros((n_patch, K), dtype=np.float32)
+    p_view[o, r] = photo[sel]
+    p_score[o, r] = score[sel]
+    p_view[p_score <= 0] = -1
+    colour = None
+    if face_colour is not None:
+        c = face_colour[rows, ks].astype(np.float64)
+        known = np.isfinite(c[:, 0])
+        n = np.bincount(inverse, weights=known, minlength=len(keys))
+        mean = np.full((len(keys), 3), np.nan)
+        for ch in range(3):
+            s = np.bincount(inverse, weights=np.where(known, c[:, ch], 0.0), minlength=len(keys))
+            mean[n > 0, ch] = s[n > 0] / n[n > 0]
+        colour = np.full((n_patch, K, 3), np.nan, dtype=np.float32)
+        colour[o, r] = mean[sel]
+        colour[p_view < 0] = np.nan
+    pa, pb = patch[pairs[:, 0]], patch[pairs[:, 1]]
+    between = pa != pb
+    lo, hi = np.minimum(pa[between], pb[between]), np.maximum(pa[between], pb[between])
+    pkeys, pinv = group_keys(lo * n_patch + hi, n_patch * n_patch)
+    p_edge_px = np.bincount(pinv, weights=edge_px[between], minlength=len(pkeys))
+    p_pairs = np.stack([pkeys // n_patch, pkeys % n_patch], axis=1).astype(np.int64)
+    p_candidates = ViewCandidates(view=p_view, score=p_score, pixels_per_unit=np.zeros((n_patch, K), np.float32))
+    return SuperFaces(patch=patch, candidates=p_candidates, colour=colour, pairs=p_pairs, edge_px=p_edge_px)
