@@ -22,7 +22,7 @@ from .texturing.atlas import auto_texel_size, build_atlas
 from .texturing.baking import bake
 from .texturing.seams import seam_steps
 from .texturing.view_selection import select_views
-from .texturing.visibility import RayCaster, render_depth
+from .texturing.visibility import render_depth_maps
 from .textured_mesh import TexturedMesh
 
 __all__ = ["Scene", "load_scene", "texture", "summary_lines", "check_output_dir", "write_outputs",
@@ -69,11 +69,9 @@ def texture(scene: Scene, options: TextureOptions | None = None, **overrides) ->
         if summary["non_manifold_edges"]:
             log.warning("mesh: %d non-manifold edges (textured anyway)", summary["non_manifold_edges"])
     with timer.stage("visibility"):
-        caster = RayCaster(vertices, faces)
-        depth_maps = []
-        for i, view in enumerate(views):
-            depth_maps.append(render_depth(caster, view, options.visibility_resolution))
-            log.info("  depth map %d/%d: %s", i + 1, len(views), view.name)
+        depth_maps = render_depth_maps(
+            vertices, faces, views, options.visibility_resolution, threads=options.threads,
+            progress=lambda i, view: log.info("  depth map %d/%d: %s", i + 1, len(views), view.name))
     with timer.stage("view selection"):
         candidates = select_views(views, depth_maps, vertices, faces, normals, areas,
                                   score=options.score, min_angle_cos=options.min_angle_cos,

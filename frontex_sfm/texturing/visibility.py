@@ -1,7 +1,10 @@
 """Visibility: which points of the mesh each photo really sees.
 
-For every photo a depth map is ray cast (Embree, through trimesh + embreex) at a reduced
-resolution, through the full COLMAP camera model (lens distortion included). A 3D point is seen
+For every photo a depth map is made at a reduced resolution, through the full COLMAP camera
+model: the depth of the first face along the ray through every buffer pixel centre. For pinhole
+cameras (SIMPLE_PINHOLE, PINHOLE) the mesh is rasterised (zbuffer.py: the same depths, many
+times cheaper on meshes of large faces, and numpy work that runs on several threads); for
+cameras with lens distortion the rays are cast with Embree (embreex). A 3D point is seen
 by the photo when it projects inside the image, lies in front of the camera, and nothing in the
 depth map's 3x3 neighbourhood of its pixel is nearer than ``(1 - depth_tolerance)`` times its
 depth. The 3x3 minimum keeps points just behind an occluder's silhouette from counting as seen
@@ -18,9 +21,8 @@ import cv2
 import numpy as np
 
 from ..cameras.view import View, cam_to_img, world_to_cam
-
-from embreex import rtcore_scene
-from embreex.mesh_construction import TriangleMesh
+from .parallel import thread_map
+from .zbuffer import ZBuffer
 
 
 class RayCaster:
@@ -38,6 +40,9 @@ class RayCaster:
     """
 
     def __init__(self, vertices: np.ndarray, faces: np.ndarray):
+        from embreex import rtcore_scene
+        from embreex.mesh_construction import TriangleMesh
+
         vertices = np.asarray(vertices, dtype=np.float64)
         faces = np.asarray(faces, dtype=np.int64)
         self.offset = vertices.mean(axis=0)
@@ -47,6 +52,17 @@ class RayCaster:
         tri = local[faces]
         self._v0 = tri[:, 0]
         self._n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+
+    def depth_along(self, origin: np.ndarray, directions: np.ndarray) -> np.ndarray:
+        """Ray parameter (N,) float32 of the first hit (inf for none) along ``origin + s *
+        direction`` (one (3,) origin, (N, 3) directions), as Embree returns it (float32, enough
+        for the visibility test's tolerance; no recomputation on the hit face)."""
+        directions = np.ascontiguousarray(directions, dtype=np.float32).reshape(-1, 3)
+        origins = np.ascontiguousarray(np.broadcast_to(np.asarray(origin, dtype=np.float64) - self.offset,
+                                                       directions.shape), dtype=np.float32)
+        s = np.asarray(self._scene.run(origins, directions, query="DISTANCE"), dtype=np.float32)
+        s[s >= np.float32(1e37)] = np.inf  # embreex's "no hit": the initial tfar stays
+        return s
 
     def first_hit(self, origins: np.ndarray, directions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Cast rays ``origin + s * direction`` (scene frame, (N, 3) each, or one (3,) origin).
@@ -102,12 +118,63 @@ def render_depth(caster: RayCaster, view: View, max_side: int = 1024) -> DepthMa
     # Direction R^T (x, y, 1) has camera-frame z = 1, so the hit parameter is the depth z.
     dirs_cam = np.concatenate([normalized, np.ones((len(normalized), 1))], axis=1)[valid]
     dirs = dirs_cam @ view.R
-    depth = np.full(h * w, np.inf)
-    _, s = caster.first_hit(view.center, dirs)
-    depth[valid] = s
-    depth = depth.reshape(h, w).astype(np.float32)
+    depth = np.full(h * w, np.inf, dtype=np.float32)
+    depth[valid] = caster.depth_along(view.center, dirs)
+    return _depth_map(depth.reshape(h, w), scale)
+
+
+def _depth_map(depth: np.ndarray, scale: np.ndarray) -> DepthMap:
     near = cv2.erode(depth, np.ones((3, 3), np.uint8), borderType=cv2.BORDER_REPLICATE)
     return DepthMap(depth=depth, near=near, scale=scale)
+
+
+class DepthRenderer:
+    """Depth maps of the photos of one mesh: rasterised for pinhole cameras, ray cast (Embree,
+    built on first use) for cameras with distortion (module docstring).
+
+    Args:
+        vertices: (V, 3) float64, scene frame; faces: (F, 3) int, every face occludes.
+    """
+
+    def __init__(self, vertices: np.ndarray, faces: np.ndarray):
+        self._vertices, self._faces = vertices, faces
+        self._zbuffer: ZBuffer | None = None
+        self._caster: RayCaster | None = None
+
+    def render(self, view: View, max_side: int = 1024) -> DepthMap:
+        """The depth map of one photo (buffer long side at most ``max_side``)."""
+        if not view.is_pinhole:
+            if self._caster is None:
+                self._caster = RayCaster(self._vertices, self._faces)
+            return render_depth(self._caster, view, max_side)
+        if self._zbuffer is None:
+            self._zbuffer = ZBuffer(self._vertices, self._faces)
+        h, w = buffer_shape(view, max_side)
+        scale = np.array([view.width / w, view.height / h])
+        depth = self._zbuffer.depth(view.R, view.center, view.K, (h, w), scale)
+        return _depth_map(depth, scale)
+
+    def prepare(self, views: list[View]) -> None:
+        """Build what the photos' camera models need up front (before rendering on threads)."""
+        if any(v.is_pinhole for v in views) and self._zbuffer is None:
+            self._zbuffer = ZBuffer(self._vertices, self._faces)
+        if not all(v.is_pinhole for v in views) and self._caster is None:
+            self._caster = RayCaster(self._vertices, self._faces)
+
+
+def render_depth_maps(vertices: np.ndarray, faces: np.ndarray, views: list[View], max_side: int = 1024,
+                      threads: int | None = None, progress=None) -> list[DepthMap]:
+    """The depth maps of all photos, ``threads`` at a time (None: all cores), in photo order.
+    ``progress(i, view)`` is called once per photo, in order, as its map is done."""
+    renderer = DepthRenderer(vertices, faces)
+    renderer.prepare(views)
+    maps = []
+    for i, (view, depth_map) in enumerate(zip(views, thread_map(lambda v: renderer.render(v, max_side), views,
+                                                                 threads))):
+        maps.append(depth_map)
+        if progress is not None:
+            progress(i, view)
+    return maps
 
 
 def points_visible(

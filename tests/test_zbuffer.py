@@ -1,0 +1,72 @@
+"""Rasterised depth maps (pinhole cameras) against Embree's ray cast through the same pixel
+centres: the same depths, also for faces that reach behind the camera, and no gaps along shared
+edges (pixel centres exactly on them included)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from frontex_sfm import synthetic as syn
+from frontex_sfm.cameras.view import make_view
+from frontex_sfm.texturing.visibility import DepthRenderer, RayCaster, render_depth, render_depth_maps
+
+
+def _compare(vertices, faces, view, max_side=400, tol=1e-5):
+    ref = render_depth(RayCaster(vertices, faces), view, max_side).depth
+    got = DepthRenderer(vertices, faces).render(view, max_side).depth
+    both = np.isfinite(ref) & np.isfinite(got)
+    mismatch = np.isfinite(ref) != np.isfinite(got)
+    rel = np.abs(got[both] - ref[both]) / ref[both]
+    return ref, got, int(mismatch.sum()), int((rel > tol).sum())
+
+
+@pytest.mark.parametrize("scene", ["building", "curved"])
+def test_rasterised_depth_equals_the_ray_cast(scene):
+    s = syn.building_scene(n_views=4) if scene == "building" else syn.curved_scene(n_faces=20000, n_views=4)
+    for view in s.views:
+        assert view.is_pinhole or view.camera.model.name != "PINHOLE"
+        pinhole = make_view(view.name, "PINHOLE", view.width, view.height,
+                            [*np.diag(view.K)[:2], *view.K[:2, 2]], view.R, view.t)
+        ref, got, mismatch, off = _compare(s.vertices, s.faces, pinhole)
+        assert np.isfinite(ref).mean() > 0.05  # the mesh is in view
+        # Only pixel centres within rounding of a silhouette may differ.
+        assert mismatch <= 2e-4 * ref.size and off <= 2e-4 * ref.size, (mismatch, off)
+
+
+def test_faces_behind_the_camera_and_near_it():
+    # A ground plane of two big triangles under and behind the camera, a wall in front of it.
+    ground = np.array([[-50, -50, 0.0], [50, -50, 0.0], [50, 50, 0.0], [-50, 50, 0.0]])
+    wall = np.array([[-3, 8, 0.0], [3, 8, 0.0], [3, 8, 4.0], [-3, 8, 4.0]])
+    vertices = np.vstack([ground, wall])
+    faces = np.array([[0, 1, 2], [0, 2, 3], [4, 5, 6], [4, 6, 7]])
+    R, t = syn.look_at(np.array([0.0, 0.0, 1.5]), np.array([0.0, 8.0, 1.0]))
+    view = make_view("v", "PINHOLE", 640, 480, [500, 500, 320, 240], R, t)
+    ref, got, mismatch, off = _compare(vertices, faces, view)
+    assert np.isfinite(ref[-100:]).all() and np.isinf(ref[:20]).all()  # ground below, sky above
+    assert mismatch == 0 and off <= 2e-4 * ref.size
+
+
+def test_no_gaps_along_shared_edges():
+    # A grid seen frontally with pixel centres exactly on its vertical and horizontal lines and
+    # diagonals: every pixel of the grid's interior is covered.
+    n = 16
+    x, y = np.meshgrid(np.linspace(-1, 1, n + 1), np.linspace(-1, 1, n + 1))
+    vertices = np.stack([x.ravel(), np.zeros(x.size), y.ravel()], axis=1)
+    a = (np.arange(n)[:, None] * (n + 1) + np.arange(n)[None, :]).ravel()
+    faces = np.concatenate([np.stack([a, a + 1, a + n + 2], 1), np.stack([a, a + n + 2, a + n + 1], 1)])
+    R, t = syn.look_at(np.array([0.0, -4.0, 0.0]), np.array([0.0, 0.0, 0.0]))
+    # 2 world units span 256 pixels: grid lines every 16 pixels, on pixel centres (u = k + 0.5).
+    view = make_view("v", "PINHOLE", 512, 512, [512, 512, 256.5, 256.5], R, t)
+    got = DepthRenderer(vertices, faces).render(view, 512).depth
+    assert np.isfinite(got[129:384, 129:384]).all()
+    assert np.allclose(got[129:384, 129:384], 4.0)
+
+
+def test_depth_maps_are_the_same_on_any_number_of_threads():
+    s = syn.curved_scene(n_faces=8000, n_views=5)
+    one = render_depth_maps(s.vertices, s.faces, s.views, 300, threads=1)
+    for n in (2, 3):
+        other = render_depth_maps(s.vertices, s.faces, s.views, 300, threads=n)
+        for a, b in zip(one, other):
+            assert a.depth.tobytes() == b.depth.tobytes() and a.near.tobytes() == b.near.tobytes()
