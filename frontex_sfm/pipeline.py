@@ -75,7 +75,7 @@ def texture(scene: Scene, options: TextureOptions | None = None, **overrides) ->
     with timer.stage("view selection"):
         candidates = select_views(views, depth_maps, vertices, faces, normals, areas,
                                   score=options.score, min_angle_cos=options.min_angle_cos,
-                                  depth_tolerance=options.depth_tolerance)
+                                  depth_tolerance=options.depth_tolerance, threads=options.threads)
         seen = candidates.best >= 0
         _check_frame(seen, depth_maps, scene.mesh_path)
     with timer.stage("seams"):

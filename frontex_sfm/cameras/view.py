@@ -97,7 +97,12 @@ def cam_to_img(camera: pycolmap.Camera, cam_points: np.ndarray) -> tuple[np.ndar
     if camera.model.name in ("SIMPLE_PINHOLE", "PINHOLE"):
         K = np.asarray(camera.calibration_matrix())
         z = np.where(in_front, cam_points[:, 2], np.nan)
-        uv = cam_points[:, :2] / z[:, None] @ K[:2, :2].T + K[:2, 2]
+        # Element-wise, not a BLAS product: the same values (no skew), without BLAS threads.
+        uv = np.empty((len(cam_points), 2))
+        np.multiply(cam_points[:, 0] / z, K[0, 0], out=uv[:, 0])
+        uv[:, 0] += K[0, 2]
+        np.multiply(cam_points[:, 1] / z, K[1, 1], out=uv[:, 1])
+        uv[:, 1] += K[1, 2]
         return uv, in_front
     # Points behind the camera are projected too (check_cheirality=False) and flagged by in_front;
     # pycolmap returns NaN for them anyway in some models.

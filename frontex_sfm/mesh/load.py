@@ -4,7 +4,8 @@ Geometry is kept exactly: the vertices returned are the file's vertices, in the 
 frame and units (float64). What each format does:
 
 * PLY, OFF: trimesh with ``process=False`` (no merging, no reordering). Polygons are triangulated
-  by trimesh; the faces may come back grouped by polygon size.
+  by trimesh; the faces may come back grouped by polygon size. The common binary triangle PLY
+  (a vertex and a face element only) is read directly (mesh/ply.py), with the same result.
 * OBJ: a small vectorised reader of the ``v`` and ``f`` lines (trimesh's OBJ loader splits
   vertices at texture seams and by material, which would reorder them). Negative (relative)
   indices are resolved; polygons are triangulated as fans; ``vt``/``vn``/materials are ignored.
@@ -24,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputFileError
+from .ply import read_binary_ply
 from .wrl import read_wrl
 
 TRIMESH_SUFFIXES = (".ply", ".off", ".stl", ".glb", ".gltf")
@@ -62,7 +64,8 @@ def load_mesh(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
     elif suffix == ".obj":
         vertices, faces = _read_obj(path)
     else:
-        vertices, faces = _read_trimesh(path, suffix)
+        fast = _read_ply_fast(path) if suffix == ".ply" else None
+        vertices, faces = fast if fast is not None else _read_trimesh(path, suffix)
     return _checked(path, vertices, faces)
 
 
@@ -79,6 +82,14 @@ def _checked(path: Path, vertices: np.ndarray, faces: np.ndarray) -> tuple[np.nd
     if not np.isfinite(vertices).all():
         raise InputFileError(path, "has NaN or infinite vertex coordinates.", "Repair the mesh.")
     return vertices, faces
+
+
+def _read_ply_fast(path: Path) -> tuple[np.ndarray, np.ndarray] | None:
+    """The common binary triangle PLY without trimesh (mesh/ply.py); None: read it with trimesh."""
+    try:
+        return read_binary_ply(path)
+    except (OSError, ValueError):
+        return None
 
 
 def _read_trimesh(path: Path, suffix: str) -> tuple[np.ndarray, np.ndarray]:

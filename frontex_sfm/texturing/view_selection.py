@@ -25,6 +25,7 @@ import numpy as np
 
 from ..cameras.view import View, project_points
 from ..progress import log
+from .parallel import thread_map
 from .visibility import DepthMap, points_visible
 
 # Barycentric weights of the sample points of a face: centroid and halfway to each vertex.
@@ -151,8 +152,10 @@ def select_views(
     score: str = "area_angle_border",
     min_angle_cos: float = 0.1,
     depth_tolerance: float = 0.01,
+    threads: int | None = 1,
 ) -> ViewCandidates:
-    """The K best photos of every face over all photos (streamed: one photo's scores at a time)."""
+    """The K best photos of every face over all photos (streamed: one photo's scores at a time,
+    scored on ``threads`` threads (None: all cores) and merged in photo order)."""
     n_faces = len(faces)
     top_view = np.full((n_faces, k), -1, dtype=np.int32)
     top_score = np.zeros((n_faces, k), dtype=np.float32)
@@ -160,10 +163,13 @@ def select_views(
     cols = np.arange(k)[None, :]
     centroids = vertices[faces].mean(axis=1)
     n_dot_c = np.einsum("ij,ij->i", normals, centroids)
-    for index, (view, depth_map) in enumerate(zip(views, depth_maps)):
-        s, ppu = score_faces(view, depth_map, vertices, faces, normals, areas,
-                             score=score, min_angle_cos=min_angle_cos, depth_tolerance=depth_tolerance,
-                             centroids=centroids, n_dot_c=n_dot_c)
+    def score_one(item):
+        view, depth_map = item
+        return score_faces(view, depth_map, vertices, faces, normals, areas,
+                           score=score, min_angle_cos=min_angle_cos, depth_tolerance=depth_tolerance,
+                           centroids=centroids, n_dot_c=n_dot_c)
+
+    for index, (view, (s, ppu)) in enumerate(zip(views, thread_map(score_one, zip(views, depth_maps), threads))):
         log.debug("view selection: %s scores %d faces", view.name, int((s > 0).sum()))
         # Insert the new score into the rows it enters; ties keep the earlier photo (deterministic).
         rows = np.flatnonzero(s > top_score[:, -1])
