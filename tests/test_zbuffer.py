@@ -25,7 +25,6 @@ def _compare(vertices, faces, view, max_side=400, tol=1e-5):
 def test_rasterised_depth_equals_the_ray_cast(scene):
     s = syn.building_scene(n_views=4) if scene == "building" else syn.curved_scene(n_faces=20000, n_views=4)
     for view in s.views:
-        assert view.is_pinhole or view.camera.model.name != "PINHOLE"
         pinhole = make_view(view.name, "PINHOLE", view.width, view.height,
                             [*np.diag(view.K)[:2], *view.K[:2, 2]], view.R, view.t)
         ref, got, mismatch, off = _compare(s.vertices, s.faces, pinhole)

@@ -20,6 +20,7 @@ import numpy as np
 
 from ..cameras.view import View
 from ..progress import log
+from .parallel import thread_map
 from .sampling import build_pyramid, sample_trilinear
 from .view_selection import ViewCandidates
 from .visibility import DepthMap, points_visible
@@ -134,7 +135,7 @@ def sample_points(vertices: np.ndarray, faces: np.ndarray, candidates: ViewCandi
 def sample_face_colours(views: list[View], depth_maps: list[DepthMap], vertices: np.ndarray, faces: np.ndarray,
                         areas: np.ndarray, candidates: ViewCandidates, *, depth_tolerance: float = 0.01,
                         max_side: int = 1000, spacing_px: float = 6.0, blur_px: float = 1.5,
-                        max_samples: int = 1_500_000) -> FaceColours:
+                        max_samples: int = 1_500_000, threads: int | None = 1) -> FaceColours:
     """Read the colour of every face's sample points in each of its candidate photos.
 
     Args:
@@ -145,6 +146,7 @@ def sample_face_colours(views: list[View], depth_maps: list[DepthMap], vertices:
         blur_px: the common footprint is this many reduced pixels of the face's coarsest
             candidate photo (and at least half the sample spacing), in scene units for all.
         max_samples: budget of sample points.
+        threads: photos sampled at once (None: all cores); the result does not depend on it.
     """
     K = candidates.view.shape[1]
     face, points, spacing = sample_points(vertices, faces, candidates, areas, spacing_px=spacing_px,
@@ -159,19 +161,31 @@ def sample_face_colours(views: list[View], depth_maps: list[DepthMap], vertices:
     factors = np.array([reduction_factor(v, max_side) for v in views])
     ppu_min = np.where(cand >= 0, ppu, np.inf).min(axis=1)
     radius = np.maximum(blur_px * factors.max() / np.maximum(ppu_min, 1e-12), 0.5 * spacing)
-    for v, view in enumerate(views):
-        rows, ks = np.nonzero(cand == v)
-        if len(rows) == 0:
-            continue
-        image = read_reduced(view, int(factors[v]))
+    # The (sample, candidate) entries of every photo, by one sort instead of a pass per photo.
+    flat = cand.ravel()
+    order = np.argsort(flat, kind="stable")
+    bounds = np.searchsorted(flat[order], np.arange(len(views) + 1))
+
+    def sample_photo(v: int):
+        entries = order[bounds[v]:bounds[v + 1]]
+        if len(entries) == 0:
+            return None
+        rows, ks = np.divmod(entries, K)
+        image = read_reduced(views[v], int(factors[v]))
         if image is None:
-            log.debug("face colours: %s cannot be read; skipped", view.name)
-            continue
-        vis, uv = points_visible(view, depth_maps[v], points[rows], depth_tolerance)
+            log.debug("face colours: %s cannot be read; skipped", views[v].name)
+            return None
+        vis, uv = points_visible(views[v], depth_maps[v], points[rows], depth_tolerance)
         rows, ks, uv = rows[vis], ks[vis], uv[vis]
         pyramid = build_pyramid(image)
         foot = radius[rows] * ppu[rows, ks] / factors[v]
-        colour[rows, ks] = sample_trilinear(pyramid, uv / factors[v], foot)
-        log.debug("face colours: %s, %d samples", view.name, len(rows))
-        del image, pyramid
+        return rows, ks, sample_trilinear(pyramid, uv / factors[v], foot)
+
+    # Photos are read and sampled on threads (decoding and remapping release the GIL), at most
+    # a few in memory at once; their samples are stored in photo order.
+    for v, result in enumerate(thread_map(sample_photo, range(len(views)), threads)):
+        if result is not None:
+            rows, ks, values = result
+            colour[rows, ks] = values
+            log.debug("face colours: %s, %d samples", views[v].name, len(rows))
     return FaceColours(face=face, colour=colour, n_faces=len(faces))

@@ -30,7 +30,7 @@ def seam_steps(views, depth_maps, vertices, faces, areas, candidates, options: T
     timer = StageTimer()  # sub-stages, logged (report.json stays byte-identical between runs)
     with timer.stage("colour samples"):
         colours = sample_face_colours(views, depth_maps, vertices, faces, areas, candidates,
-                                      depth_tolerance=options.depth_tolerance)
+                                      depth_tolerance=options.depth_tolerance, threads=options.threads)
     with timer.stage("levelling"):
         if options.levelling != "off":
             correction = estimate_levelling(colours, candidates, len(views),

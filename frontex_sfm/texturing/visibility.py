@@ -49,6 +49,8 @@ class RayCaster:
         local = vertices - self.offset
         self._scene = rtcore_scene.EmbreeScene()
         TriangleMesh(scene=self._scene, vertices=local.astype(np.float32), indices=faces.astype(np.int32))
+        # embreex builds the BVH on the first query: build it here, before any thread may query.
+        self._scene.run(np.zeros((1, 3), np.float32), np.ones((1, 3), np.float32))
         tri = local[faces]
         self._v0 = tri[:, 0]
         self._n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
