@@ -37,6 +37,7 @@ import subprocess
 import sys
 import tempfile
 import time
+import types
 from pathlib import Path
 
 import numpy as np
@@ -127,6 +128,35 @@ def run_texturing(ws: Path, extra: list[str]) -> dict:
             "report": report, "out": out}
 
 
+def stage_rates(ws: Path, report: dict, visibility_resolution: int = 1024) -> str:
+    """What each stage did per second of it: depth-map pixels (rays) in visibility, faces x
+    photos scored in view selection and in the seam steps, texels painted in baking, faces
+    charted in the atlas (the stage seconds are the run's own, so the load shows in them)."""
+    import pycolmap
+
+    from frontex_sfm.texturing.visibility import buffer_shape
+
+    sec = report["seconds"]
+    model = pycolmap.Reconstruction(str(ws / "sparse" / "0"))
+    used = set(report["photos"])
+    pixels = 0
+    for image in model.images.values():
+        if image.name in used:
+            camera = model.cameras[image.camera_id]
+            h, w = buffer_shape(types.SimpleNamespace(width=camera.width, height=camera.height),
+                                visibility_resolution)
+            pixels += h * w
+    faces, photos = report["faces_textured"], len(report["photos"])
+
+    def rate(amount: float, stage: str, unit: str) -> str:
+        s = sec.get(stage, 0.0)
+        return f"{stage} {amount / s / 1e6:.2f} M {unit}/s" if s > 0 else f"{stage} -"
+
+    return ", ".join([rate(pixels, "visibility", "rays"), rate(faces * photos, "view selection", "face-photos"),
+                      rate(faces * photos, "seams", "face-photos"), rate(faces, "atlas", "faces"),
+                      rate(report["texels_painted"], "baking", "texels")])
+
+
 def held_out_psnr(name: str, n_views: int, out: Path) -> list[float]:
     """PSNR (dB) of the written OBJ rendered from :func:`eval_views` against the true texture,
     inside the mask where both renders hit the mesh."""
@@ -171,6 +201,7 @@ def main() -> None:
     root.mkdir(parents=True, exist_ok=True)
     scenes = list(TARGETS) if "all" in args.scene else args.scene
     print(f"# {os.cpu_count()} cores, load {os.getloadavg()[0]:.2f}; flags: {args.flags or '(defaults)'}", flush=True)
+    start_load = os.getloadavg()[0]
     for name in scenes:
         for n_views in args.views or [DEFAULT_VIEWS[name]]:
             ws = make_workspace(name, root, n_views)
@@ -183,6 +214,7 @@ def main() -> None:
                       f"{rep['page_size'][0]}x{rep['page_size'][1]}, texel {rep['texel_size']:.4g}, "
                       f"{rep['texels_painted']} texels painted; wall {r['wall_s']:.2f} s, CPU {r['cpu_s']:.2f} s, "
                       f"peak {r['peak_gb']:.2f} GB; in-process seconds: {stages}", flush=True)
+                print(f"{name} rates: {stage_rates(ws, rep)}", flush=True)
             wall = float(np.median([r["wall_s"] for r in runs]))
             peak = max(r["peak_gb"] for r in runs)
             target_s, target_gb = TARGETS[name]
@@ -196,6 +228,8 @@ def main() -> None:
             print(line, flush=True)
             for r in runs:
                 shutil.rmtree(r["out"].parent, ignore_errors=True)
+    print(f"# load {start_load:.2f} at the start, {os.getloadavg()[0]:.2f} at the end (1-minute averages; "
+          "wall times above about 2 mean other processes shared the cores: compare CPU seconds)", flush=True)
 
 
 if __name__ == "__main__":
