@@ -42,11 +42,26 @@ class MeshCheck:
 
 def face_areas_normals(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Area (F,) in squared scene units and unit normal (F, 3) of each face (CCW -> outward)."""
-    v = vertices[faces]
-    cross = np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0])
-    norm = np.linalg.norm(cross, axis=1)
+    cross = _face_cross(vertices, faces)
+    norm = np.sqrt(cross[:, 0] * cross[:, 0] + cross[:, 1] * cross[:, 1] + cross[:, 2] * cross[:, 2])
     normals = cross / np.where(norm > 0, norm, 1.0)[:, None]
     return 0.5 * norm, normals
+
+
+def _face_cross(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """(F, 3) cross product (v1 - v0) x (v2 - v0) of every face, column by column (np.cross and
+    norm over a 3-axis are several times slower; same values)."""
+    v0, v1, v2 = (vertices[faces[:, k]] for k in range(3))
+    a, b = v1 - v0, v2 - v0
+    return np.stack([a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1], a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2],
+                     a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]], axis=1)
+
+
+def _sorted_rows(faces: np.ndarray) -> np.ndarray:
+    """(F, 3) each face's vertex indices in increasing order (np.sort over a 3-axis, faster)."""
+    a, b, c = faces[:, 0], faces[:, 1], faces[:, 2]
+    lo, hi = np.minimum(np.minimum(a, b), c), np.maximum(np.maximum(a, b), c)
+    return np.stack([lo, a + b + c - lo - hi, hi], axis=1)
 
 
 def check_mesh(vertices: np.ndarray, faces: np.ndarray, source: str = "mesh") -> MeshCheck:
@@ -65,21 +80,30 @@ def check_mesh(vertices: np.ndarray, faces: np.ndarray, source: str = "mesh") ->
         raise FrontexError(f"{source}: face indices point outside the {len(vertices)} vertices. "
                            "The file is corrupt; re-export it.")
     bad_vertex = ~np.isfinite(vertices).all(axis=1)
-    nan = bad_vertex[faces].any(axis=1)
-    areas, _ = face_areas_normals(np.nan_to_num(vertices), faces)
-    scale = np.nanmax(np.abs(vertices[~bad_vertex])) if (~bad_vertex).any() else 1.0
+    any_bad = bool(bad_vertex.any())
+    nan = bad_vertex[faces].any(axis=1) if any_bad else np.zeros(len(faces), dtype=bool)
+    cross = _face_cross(np.nan_to_num(vertices) if any_bad else vertices, faces)
+    areas = 0.5 * np.sqrt(cross[:, 0] * cross[:, 0] + cross[:, 1] * cross[:, 1] + cross[:, 2] * cross[:, 2])
+    scale = np.nanmax(np.abs(vertices[~bad_vertex] if any_bad else vertices)) if (~bad_vertex).any() else 1.0
     repeated = (faces[:, 0] == faces[:, 1]) | (faces[:, 1] == faces[:, 2]) | (faces[:, 0] == faces[:, 2])
     degenerate = ~nan & (repeated | (areas <= (1e-12 * max(scale, 1e-30)) ** 2))
     keep = ~nan & ~degenerate
     # Duplicates: the same three vertices in any order; the first occurrence is kept.
-    sorted_faces = np.sort(faces, axis=1)
+    sorted_faces = _sorted_rows(faces)
     _, first = np.unique(_row_keys(sorted_faces, len(vertices)), return_index=True)
     is_first = np.zeros(len(faces), dtype=bool)
     is_first[first] = True
     duplicate = keep & ~is_first
     keep &= is_first
-    edges = np.sort(faces[keep][:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
-    _, counts = np.unique(_row_keys(edges, len(vertices)), return_counts=True)
+    kept = sorted_faces[keep]
+    # Edges of the kept faces, each (low, high) from the sorted corners; counted by one sort.
+    edges = np.concatenate([kept[:, [0, 1]], kept[:, [1, 2]], kept[:, [0, 2]]])
+    keys = np.sort(_row_keys(edges, len(vertices)))
+    if keys.dtype.kind == "i":
+        starts = np.flatnonzero(np.concatenate([[True], keys[1:] != keys[:-1], [True]]))
+        counts = np.diff(starts)
+    else:
+        _, counts = np.unique(keys, return_counts=True)
     return MeshCheck(keep=keep, nan_faces=int(nan.sum()), degenerate_faces=int(degenerate.sum()),
                      duplicate_faces=int(duplicate.sum()), non_manifold_edges=int((counts > 2).sum()))
 
