@@ -57,7 +57,9 @@ class _Energy:
         self.pairs = pairs
         self.weight = seam_cost * edge_px  # (E,)
         self.colour = face_colour  # (F, K, 3) levelled face means per candidate, or None
-        self._colour64 = None if face_colour is None else np.asarray(face_colour, dtype=np.float64)
+        # (F K, 3) float64 rows: a face's colour in its candidate column k is row f K + k.
+        self._colour_rows = None if face_colour is None else \
+            np.asarray(face_colour, dtype=np.float64).reshape(-1, 3)
         self.colour_scale = colour_scale
 
     def column(self, faces: np.ndarray | None, label) -> np.ndarray:
@@ -74,7 +76,7 @@ class _Energy:
 
     def colour_at(self, faces: np.ndarray, column: np.ndarray) -> np.ndarray:
         """(N, 3) float64 colour of faces (N,) in their candidate ``column`` (N,) (NaN: -1)."""
-        out = self._colour64[faces, np.maximum(column, 0)]
+        out = self._colour_rows[faces * self.view.shape[1] + np.maximum(column, 0)]
         out[column < 0] = np.nan
         return out
 
@@ -101,8 +103,8 @@ class _Energy:
         (N, 3) the two photos show along each edge (:meth:`edge_colour`; None without colours)."""
         if self.colour is None:
             return np.where(differ, self.weight[edges], 0.0)
-        with np.errstate(invalid="ignore"):
-            d = np.abs(ca - cb).max(axis=1)
+        diff = np.abs(ca - cb)
+        d = np.maximum(np.maximum(diff[:, 0], diff[:, 1]), diff[:, 2])  # largest channel (NaN stays)
         # Unknown colour (neither face seen at its samples): the middle of the range.
         d = np.where(np.isfinite(d), np.minimum(d / self.colour_scale, COLOUR_CAP), COLOUR_CAP / 2)
         return np.where(differ, self.weight[edges] * (1.0 + d), 0.0)
@@ -126,11 +128,14 @@ class _Energy:
 
 
 def _mean_known(cf: np.ndarray, cg: np.ndarray) -> np.ndarray:
-    """Mean of two (N, 3) colours where both are known, the known one where one is, NaN else."""
-    n = np.isfinite(cf[:, 0]).astype(np.int64) + np.isfinite(cg[:, 0])
-    s = np.where(np.isnan(cf), 0.0, cf) + np.where(np.isnan(cg), 0.0, cg)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        return np.where(n[:, None] > 0, s / np.maximum(n, 1)[:, None], np.nan)
+    """Mean of two (N, 3) colours where both are known, the known one where one is, NaN else
+    (a colour is known or NaN in all three channels)."""
+    out = (cf + cg) / 2
+    only_g = np.isnan(cf[:, 0])
+    only_f = np.isnan(cg[:, 0])
+    out[only_g] = cg[only_g]
+    out[only_f] = cf[only_f]
+    return out
 
 
 def _expand(energy: _Energy, label: np.ndarray, alpha: int, free: np.ndarray | None = None) -> np.ndarray | None:
