@@ -92,7 +92,8 @@ def score_faces(
     to_cam_dot_n = normals @ C - n_dot_c
     z_centroid = centroid @ view.R[2] + view.t[2]
     cand = np.flatnonzero((to_cam_dot_n > 0) & (z_centroid > 0))
-    dist = np.linalg.norm(C - centroid[cand], axis=1)
+    to_cam = C - centroid[cand]
+    dist = np.sqrt(to_cam[:, 0] * to_cam[:, 0] + to_cam[:, 1] * to_cam[:, 1] + to_cam[:, 2] * to_cam[:, 2])
     cos_c = to_cam_dot_n[cand] / np.maximum(dist, 1e-300)
     keep = cos_c > min_angle_cos
     cand, cos_c = cand[keep], cos_c[keep]
@@ -120,7 +121,7 @@ def score_faces(
     seen_fraction = np.zeros(len(cand))
     small = area_px < SMALL_FACE_PX
     if small.any():
-        vis, _ = points_visible(view, depth_map, centroid[cand[small]], depth_tolerance, uv=uv_c[small])
+        vis, _ = points_visible(view, depth_map, None, depth_tolerance, uv=uv_c[small], z=z_centroid[cand[small]])
         seen_fraction[small] = vis
     large = np.flatnonzero(~small)
     if len(large):

@@ -185,30 +185,33 @@ def points_visible(
     points: np.ndarray,
     depth_tolerance: float = 0.01,
     uv: np.ndarray | None = None,
+    z: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Which of (N, 3) scene-frame points the photo sees (see module docstring).
 
     Args:
         uv: optional (N, 2) projections already computed (COLMAP pixel convention).
+        z: optional (N,) camera-frame depths already computed (``points @ R[2] + t[2]``),
+            with ``uv``.
 
     Returns:
         visible: (N,) bool.
         uv: (N, 2) pixel coordinates in the photo (NaN behind the camera).
     """
-    points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
     if uv is None:
-        cam = world_to_cam(view, points)
+        cam = world_to_cam(view, np.asarray(points, dtype=np.float64).reshape(-1, 3))
         z = cam[:, 2]
         uv, _ = cam_to_img(view.camera, cam)
-    else:
-        z = points @ view.R[2] + view.t[2]
+    elif z is None:
+        z = np.asarray(points, dtype=np.float64).reshape(-1, 3) @ view.R[2] + view.t[2]
     h, w = depth_map.depth.shape
     with np.errstate(invalid="ignore"):
         inside = (z > 0) & (uv[:, 0] >= 0) & (uv[:, 0] < view.width) & (uv[:, 1] >= 0) & (uv[:, 1] < view.height)
-    visible = np.zeros(len(points), dtype=bool)
-    if inside.any():
-        col = np.clip((uv[inside, 0] / depth_map.scale[0]).astype(np.int64), 0, w - 1)
-        row = np.clip((uv[inside, 1] / depth_map.scale[1]).astype(np.int64), 0, h - 1)
-        near = depth_map.near[row, col]
-        visible[inside] = z[inside] * (1.0 - depth_tolerance) <= near
+    visible = np.zeros(len(z), dtype=bool)
+    idx = np.flatnonzero(inside)
+    if len(idx):
+        col = np.clip((uv[idx, 0] / depth_map.scale[0]).astype(np.int64), 0, w - 1)
+        row = np.clip((uv[idx, 1] / depth_map.scale[1]).astype(np.int64), 0, h - 1)
+        near = depth_map.near.ravel()[row * w + col]
+        visible[idx] = z[idx] * (1.0 - depth_tolerance) <= near
     return visible, uv
