@@ -1,6 +1,6 @@
 """Rasterised depth maps (pinhole cameras) against Embree's ray cast through the same pixel
 centres: the same depths, also for faces that reach behind the camera, and no gaps along shared
-edges (pixel centres exactly on them included)."""
+edges (pixel centres exactly on them included); the renderer's choice between the two."""
 
 from __future__ import annotations
 
@@ -9,12 +9,18 @@ import pytest
 
 from frontex_sfm import synthetic as syn
 from frontex_sfm.cameras.view import make_view
-from frontex_sfm.texturing.visibility import DepthRenderer, RayCaster, render_depth, render_depth_maps
+from frontex_sfm.texturing.visibility import DepthRenderer, RayCaster, buffer_shape, render_depth, render_depth_maps
+from frontex_sfm.texturing.zbuffer import ZBuffer
+
+
+def _raster(vertices, faces, view, max_side):
+    h, w = buffer_shape(view, max_side)
+    return ZBuffer(vertices, faces).depth(view.R, view.center, view.K, (h, w), np.array([view.width / w, view.height / h]))
 
 
 def _compare(vertices, faces, view, max_side=400, tol=1e-5):
     ref = render_depth(RayCaster(vertices, faces), view, max_side).depth
-    got = DepthRenderer(vertices, faces).render(view, max_side).depth
+    got = _raster(vertices, faces, view, max_side)
     both = np.isfinite(ref) & np.isfinite(got)
     mismatch = np.isfinite(ref) != np.isfinite(got)
     rel = np.abs(got[both] - ref[both]) / ref[both]
@@ -57,7 +63,8 @@ def test_no_gaps_along_shared_edges():
     R, t = syn.look_at(np.array([0.0, -4.0, 0.0]), np.array([0.0, 0.0, 0.0]))
     # 2 world units span 256 pixels: grid lines every 16 pixels, on pixel centres (u = k + 0.5).
     view = make_view("v", "PINHOLE", 512, 512, [512, 512, 256.5, 256.5], R, t)
-    got = DepthRenderer(vertices, faces).render(view, 512).depth
+    assert DepthRenderer(vertices, faces).rasterises(view, 512)
+    got = _raster(vertices, faces, view, 512)
     assert np.isfinite(got[129:384, 129:384]).all()
     assert np.allclose(got[129:384, 129:384], 4.0)
 
@@ -69,3 +76,12 @@ def test_depth_maps_are_the_same_on_any_number_of_threads():
         other = render_depth_maps(s.vertices, s.faces, s.views, 300, threads=n)
         for a, b in zip(one, other):
             assert a.depth.tobytes() == b.depth.tobytes() and a.near.tobytes() == b.near.tobytes()
+
+
+def test_dense_meshes_and_distorted_cameras_are_ray_cast():
+    s = syn.curved_scene(n_faces=20000, n_views=2, width=400, height=300)
+    renderer = DepthRenderer(s.vertices, s.faces)
+    assert renderer.rasterises(s.views[0], 400)  # 20k faces, 120k pixels
+    assert not renderer.rasterises(s.views[0], 100)  # 20k faces, 7.5k pixels
+    distorted = syn.curved_scene(n_faces=2000, n_views=2, width=400, height=300, camera_model="OPENCV")
+    assert not DepthRenderer(distorted.vertices, distorted.faces).rasterises(distorted.views[0], 400)

@@ -3,8 +3,9 @@
 For every photo a depth map is made at a reduced resolution, through the full COLMAP camera
 model: the depth of the first face along the ray through every buffer pixel centre. For pinhole
 cameras (SIMPLE_PINHOLE, PINHOLE) the mesh is rasterised (zbuffer.py: the same depths, many
-times cheaper on meshes of large faces, and numpy work that runs on several threads); for
-cameras with lens distortion the rays are cast with Embree (embreex). A 3D point is seen
+times cheaper on meshes of large faces, and numpy work that runs on several threads) unless it
+has more faces than about half the depth map's pixels; for those and for cameras with lens
+distortion the rays are cast with Embree (embreex). A 3D point is seen
 by the photo when it projects inside the image, lies in front of the camera, and nothing in the
 depth map's 3x3 neighbourhood of its pixel is nearer than ``(1 - depth_tolerance)`` times its
 depth. The 3x3 minimum keeps points just behind an occluder's silhouette from counting as seen
@@ -130,9 +131,16 @@ def _depth_map(depth: np.ndarray, scale: np.ndarray) -> DepthMap:
     return DepthMap(depth=depth, near=near, scale=scale)
 
 
+RASTER_FACES_PER_PIXEL = 0.6  # rasterise while the mesh has at most this many faces per depth-map pixel
+
+
 class DepthRenderer:
-    """Depth maps of the photos of one mesh: rasterised for pinhole cameras, ray cast (Embree,
-    built on first use) for cameras with distortion (module docstring).
+    """Depth maps of the photos of one mesh (module docstring): rasterised for pinhole cameras
+    while the mesh has at most RASTER_FACES_PER_PIXEL faces per depth-map pixel, else ray cast
+    with Embree (built on first use). Rasterising costs about 0.5 us per face and runs on
+    several threads; a ray cast about 0.2 us per pixel (plus 1.3 us per face to build the tree
+    once), one thread at a time (embreex holds the GIL). The two give the same depths to float32
+    rounding (test_zbuffer.py); which one a photo gets depends only on the mesh and the buffer size.
 
     Args:
         vertices: (V, 3) float64, scene frame; faces: (F, 3) int, every face occludes.
@@ -143,9 +151,14 @@ class DepthRenderer:
         self._zbuffer: ZBuffer | None = None
         self._caster: RayCaster | None = None
 
+    def rasterises(self, view: View, max_side: int = 1024) -> bool:
+        """Whether ``view``'s depth map is rasterised (else ray cast)."""
+        h, w = buffer_shape(view, max_side)
+        return view.is_pinhole and len(self._faces) <= RASTER_FACES_PER_PIXEL * h * w
+
     def render(self, view: View, max_side: int = 1024) -> DepthMap:
         """The depth map of one photo (buffer long side at most ``max_side``)."""
-        if not view.is_pinhole:
+        if not self.rasterises(view, max_side):
             if self._caster is None:
                 self._caster = RayCaster(self._vertices, self._faces)
             return render_depth(self._caster, view, max_side)
@@ -156,11 +169,12 @@ class DepthRenderer:
         depth = self._zbuffer.depth(view.R, view.center, view.K, (h, w), scale)
         return _depth_map(depth, scale)
 
-    def prepare(self, views: list[View]) -> None:
-        """Build what the photos' camera models need up front (before rendering on threads)."""
-        if any(v.is_pinhole for v in views) and self._zbuffer is None:
+    def prepare(self, views: list[View], max_side: int = 1024) -> None:
+        """Build what the photos need up front (before rendering on threads)."""
+        raster = [self.rasterises(v, max_side) for v in views]
+        if any(raster) and self._zbuffer is None:
             self._zbuffer = ZBuffer(self._vertices, self._faces)
-        if not all(v.is_pinhole for v in views) and self._caster is None:
+        if not all(raster) and self._caster is None:
             self._caster = RayCaster(self._vertices, self._faces)
 
 
@@ -169,7 +183,7 @@ def render_depth_maps(vertices: np.ndarray, faces: np.ndarray, views: list[View]
     """The depth maps of all photos, ``threads`` at a time (None: all cores), in photo order.
     ``progress(i, view)`` is called once per photo, in order, as its map is done."""
     renderer = DepthRenderer(vertices, faces)
-    renderer.prepare(views)
+    renderer.prepare(views, max_side)
     maps = []
     for i, (view, depth_map) in enumerate(zip(views, thread_map(lambda v: renderer.render(v, max_side), views,
                                                                  threads))):

@@ -47,9 +47,11 @@ class ZBuffer:
         buffer ``shape`` (h, w) with ``scale`` (2,) full-resolution pixels per buffer pixel."""
         c = np.asarray(center, dtype=np.float64) - self.offset
         cam = (self.local - c) @ R.T
-        normal = self.normal @ R.T
-        plane = self.plane - self.normal @ c
-        return _rasterize(cam, self.faces, normal, plane, K, shape, scale)
+
+        def planes(sel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            return self.normal[sel] @ R.T, self.plane[sel] - self.normal[sel] @ c
+
+        return _rasterize(cam, self.faces, planes, K, shape, scale)
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -65,10 +67,10 @@ def _max3(a: np.ndarray) -> np.ndarray:
     return np.maximum(np.maximum(a[:, 0], a[:, 1]), a[:, 2])
 
 
-def _rasterize(cam_vertices: np.ndarray, faces: np.ndarray, normal: np.ndarray, plane: np.ndarray,
-               K: np.ndarray, shape: tuple[int, int], scale: np.ndarray) -> np.ndarray:
-    """Depth map from camera-frame vertices (V, 3) and the faces' camera-frame planes
-    ``normal . X = plane`` ((F, 3), (F,))."""
+def _rasterize(cam_vertices: np.ndarray, faces: np.ndarray, planes, K: np.ndarray, shape: tuple[int, int],
+               scale: np.ndarray) -> np.ndarray:
+    """Depth map from camera-frame vertices (V, 3); ``planes(sel)`` gives the camera-frame
+    planes ``normal . X = plane`` ((N, 3), (N,)) of the faces ``sel`` (N,)."""
     h, w = shape
     ax, ay = K[0, 0] / scale[0], K[1, 1] / scale[1]
     bx, by = K[0, 2] / scale[0] - 0.5, K[1, 2] / scale[1] - 0.5
@@ -83,16 +85,19 @@ def _rasterize(cam_vertices: np.ndarray, faces: np.ndarray, normal: np.ndarray, 
     u_lo, u_hi, v_lo, v_hi = _min3(uf), _max3(uf), _min3(vf), _max3(vf)
     with np.errstate(invalid="ignore"):
         tame = (_min3(zf) > 0) & (u_lo > -_FAR) & (u_hi < _FAR) & (v_lo > -_FAR) & (v_hi < _FAR)
-        # Faces entirely beside the buffer draw nothing.
-        spans = np.flatnonzero(tame & (u_hi >= 0) & (u_lo <= w - 1) & (v_hi >= 0) & (v_lo <= h - 1))
+        # Faces beside the buffer, or between two pixel rows or columns, draw nothing.
+        spans = np.flatnonzero(tame & (np.floor(np.minimum(u_hi, w - 1)) >= np.ceil(np.maximum(u_lo, 0)))
+                               & (np.floor(np.minimum(v_hi, h - 1)) >= np.ceil(np.maximum(v_lo, 0))))
     # 1/z = A j + B i + C at buffer pixel (i, j): the plane along the ray (x, y, 1).
+    normal, plane = planes(spans)
     with np.errstate(divide="ignore", invalid="ignore"):
         A = normal[:, 0] / (ax * plane)
         B = normal[:, 1] / (ay * plane)
         C = (normal[:, 2] - normal[:, 0] * bx / ax - normal[:, 1] * by / ay) / plane
     rows = np.floor(v_hi[spans]) - np.ceil(v_lo[spans]) + 1
-    for part in _chunks(spans, rows):
-        _fill_spans(depth, uf[part], vf[part], v_lo[part], v_hi[part], A[part], B[part], C[part], (h, w))
+    for part in _chunks(np.arange(len(spans)), rows):
+        f = spans[part]
+        _fill_spans(depth, uf[f], vf[f], v_lo[f], v_hi[f], A[part], B[part], C[part], (h, w))
     cone = np.flatnonzero((_max3(zf) > 0) & ~tame)
     if len(cone):
         _fill_cone(depth, cam_vertices, faces[cone], (h, w), intr)
@@ -105,9 +110,13 @@ def rasterize_depth(cam_vertices: np.ndarray, faces: np.ndarray, K: np.ndarray, 
     camera frame (V, 3) (``R X + t``); K (3, 3) zero skew; scale (2,) full-resolution pixels per
     buffer pixel."""
     faces = np.asarray(faces, dtype=np.int64)
-    tri = [cam_vertices[faces[:, k]] for k in range(3)]
-    normal = _cross(tri[1] - tri[0], tri[2] - tri[0])
-    return _rasterize(cam_vertices, faces, normal, np.einsum("ij,ij->i", normal, tri[0]), K, shape, scale)
+
+    def planes(sel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        tri = [cam_vertices[faces[sel, k]] for k in range(3)]
+        normal = _cross(tri[1] - tri[0], tri[2] - tri[0])
+        return normal, np.einsum("ij,ij->i", normal, tri[0])
+
+    return _rasterize(cam_vertices, faces, planes, K, shape, scale)
 
 
 def _chunks(items: np.ndarray, work: np.ndarray):
