@@ -248,7 +248,9 @@ def graphcut_labels(vertices: np.ndarray, faces: np.ndarray, candidates: ViewCan
         label = c_label[patch]
         unseen = energy.column(None, label) < 0
         label = np.where(unseen, best, label).astype(np.int32)
-        if energy.total(label) > e0:
+        e_start = energy.total(label)
+        log.debug("graph cut: start from the patches' photos %.4g, per-face best %.4g", e_start, e0)
+        if e_start > e0:
             label = best
         # Faces near a patch-level seam or not seen by their patch's photo, and their rings.
         free = unseen | (best < 0)

@@ -114,9 +114,15 @@ def render_depth(caster: RayCaster, view: View, max_side: int = 1024) -> DepthMa
     """Ray cast the depth map of one photo through its full camera model."""
     h, w = buffer_shape(view, max_side)
     scale = np.array([view.width / w, view.height / h])
-    cols, rows = np.meshgrid(np.arange(w) + 0.5, np.arange(h) + 0.5)
-    pixels = np.stack([cols.ravel() * scale[0], rows.ravel() * scale[1]], axis=1)
-    normalized = np.asarray(view.camera.cam_from_img(pixels), dtype=np.float64).reshape(-1, 2)
+    if view.is_pinhole:  # K^-1 [u v 1], separable over the pixel grid
+        K = view.K
+        x = ((np.arange(w) + 0.5) * scale[0] - K[0, 2]) / K[0, 0]
+        y = ((np.arange(h) + 0.5) * scale[1] - K[1, 2]) / K[1, 1]
+        normalized = np.stack([np.tile(x, h), np.repeat(y, w)], axis=1)
+    else:
+        cols, rows = np.meshgrid(np.arange(w) + 0.5, np.arange(h) + 0.5)
+        pixels = np.stack([cols.ravel() * scale[0], rows.ravel() * scale[1]], axis=1)
+        normalized = np.asarray(view.camera.cam_from_img(pixels), dtype=np.float64).reshape(-1, 2)
     valid = np.isfinite(normalized).all(axis=1)
     # Direction R^T (x, y, 1) has camera-frame z = 1, so the hit parameter is the depth z.
     dirs_cam = np.concatenate([normalized, np.ones((len(normalized), 1))], axis=1)[valid]
