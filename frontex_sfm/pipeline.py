@@ -14,7 +14,7 @@ import numpy as np
 
 from .config.options import TextureOptions
 from .errors import FrontexError
-from .mesh.clean import check_mesh, face_areas_normals
+from .mesh.clean import check_mesh
 from .outputs import check_output_dir, write_json_atomic, write_outputs
 from .progress import StageTimer, log
 from .scene import Scene, load_scene
@@ -60,7 +60,8 @@ def texture(scene: Scene, options: TextureOptions | None = None, **overrides) ->
             vertices = np.where(finite[:, None], vertices, vertices[finite].mean(axis=0))
         kept = np.flatnonzero(mesh_check.keep)
         faces = np.asarray(scene.faces, dtype=np.int64)[kept]
-        areas, normals = face_areas_normals(vertices, faces)
+        # The check computed them for all faces (the kept ones have finite vertices).
+        areas, normals = mesh_check.areas[kept], mesh_check.normals[kept]
         summary = mesh_check.summary()
         dropped = summary["nan_faces"] + summary["degenerate_faces"] + summary["duplicate_faces"]
         if dropped:

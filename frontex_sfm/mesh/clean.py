@@ -21,6 +21,8 @@ class MeshCheck:
         keep: (F,) bool, faces to texture.
         nan_faces, degenerate_faces, duplicate_faces: counts of dropped faces by reason.
         non_manifold_edges: edges shared by more than two faces (kept; reported).
+        areas, normals: (F,) area and (F, 3) unit normal of every face (as face_areas_normals;
+            meaningless for faces with NaN vertices), or None.
     """
 
     keep: np.ndarray
@@ -28,6 +30,8 @@ class MeshCheck:
     degenerate_faces: int
     duplicate_faces: int
     non_manifold_edges: int
+    areas: np.ndarray | None = None
+    normals: np.ndarray | None = None
 
     def summary(self) -> dict:
         return {
@@ -83,7 +87,8 @@ def check_mesh(vertices: np.ndarray, faces: np.ndarray, source: str = "mesh") ->
     any_bad = bool(bad_vertex.any())
     nan = bad_vertex[faces].any(axis=1) if any_bad else np.zeros(len(faces), dtype=bool)
     cross = _face_cross(np.nan_to_num(vertices) if any_bad else vertices, faces)
-    areas = 0.5 * np.sqrt(cross[:, 0] * cross[:, 0] + cross[:, 1] * cross[:, 1] + cross[:, 2] * cross[:, 2])
+    norm = np.sqrt(cross[:, 0] * cross[:, 0] + cross[:, 1] * cross[:, 1] + cross[:, 2] * cross[:, 2])
+    areas = 0.5 * norm
     scale = np.nanmax(np.abs(vertices[~bad_vertex] if any_bad else vertices)) if (~bad_vertex).any() else 1.0
     repeated = (faces[:, 0] == faces[:, 1]) | (faces[:, 1] == faces[:, 2]) | (faces[:, 0] == faces[:, 2])
     degenerate = ~nan & (repeated | (areas <= (1e-12 * max(scale, 1e-30)) ** 2))
@@ -104,8 +109,10 @@ def check_mesh(vertices: np.ndarray, faces: np.ndarray, source: str = "mesh") ->
         counts = np.diff(starts)
     else:
         _, counts = np.unique(keys, return_counts=True)
+    normals = cross / np.where(norm > 0, norm, 1.0)[:, None]
     return MeshCheck(keep=keep, nan_faces=int(nan.sum()), degenerate_faces=int(degenerate.sum()),
-                     duplicate_faces=int(duplicate.sum()), non_manifold_edges=int((counts > 2).sum()))
+                     duplicate_faces=int(duplicate.sum()), non_manifold_edges=int((counts > 2).sum()),
+                     areas=areas, normals=normals)
 
 
 def _row_keys(rows: np.ndarray, n: int) -> np.ndarray:
