@@ -106,12 +106,12 @@ def score_faces(
             & (uv_vert[:, 1] >= 0) & (uv_vert[:, 1] < view.height)
     f = faces[cand]
     all_front = front_vert[f[:, 0]] & front_vert[f[:, 1]] & front_vert[f[:, 2]]
-    cand, cos_c, f = cand[all_front], cos_c[all_front], f[all_front]
-    uv_c, _ = project_points(view, centroid[cand])
+    uv_c, _ = project_points(view, centroid[cand])  # (the centroids are in front: z_centroid > 0)
     with np.errstate(invalid="ignore"):
         inside_c = (uv_c[:, 0] >= 0) & (uv_c[:, 0] < view.width) & (uv_c[:, 1] >= 0) & (uv_c[:, 1] < view.height)
     near_image = in_image[f[:, 0]] | in_image[f[:, 1]] | in_image[f[:, 2]] | inside_c
-    cand, uv_c, cos_c, f = cand[near_image], uv_c[near_image], cos_c[near_image], f[near_image]
+    ok = all_front & near_image  # every corner in front, and near the image
+    cand, uv_c, cos_c, f = cand[ok], uv_c[ok], cos_c[ok], f[ok]
     uv_v = uv_vert[f]
     e1 = uv_v[:, 1] - uv_v[:, 0]
     e2 = uv_v[:, 2] - uv_v[:, 0]
