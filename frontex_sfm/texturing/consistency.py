@@ -37,7 +37,8 @@ def photo_outliers(colours: FaceColours, levelled: np.ndarray, candidates: ViewC
     c = levelled[tested]
     v = valid[tested]
     median = _median_of_valid(c, v)  # (T, 3)
-    off = (np.abs(c - median[:, None, :]).max(axis=2) > threshold) & v  # (T, K)
+    dev = np.abs(c - median[:, None, :])
+    off = (np.maximum(np.maximum(dev[:, :, 0], dev[:, :, 1]), dev[:, :, 2]) > threshold) & v  # (T, K)
     face = colours.face[tested]
     for k in range(K):
         n_tested = np.bincount(face, weights=v[:, k], minlength=n_faces)
@@ -52,9 +53,19 @@ def photo_outliers(colours: FaceColours, levelled: np.ndarray, candidates: ViewC
 
 def _median_of_valid(colour: np.ndarray, valid: np.ndarray) -> np.ndarray:
     """Per-channel median (T, 3) over the valid (T, K) of colours (T, K, 3), every row with at
-    least one valid: ``np.nanmedian`` over K's few columns by one sort (NaN sorts last), the
-    same values, several times faster than its masked-array path."""
-    s = np.sort(np.where(valid[:, :, None], colour, np.nan), axis=1)
+    least one valid: ``np.nanmedian`` over K's few columns, the same values. The K columns are
+    sorted by an odd-even transposition network of element-wise min/max (invalid entries as
+    +inf, last), which for small K is many times faster than a sort along the short axis."""
+    K = colour.shape[1]
+    x = np.where(valid[:, :, None], colour, np.inf)
+    if K <= 8:
+        cols = [x[:, k] for k in range(K)]
+        for r in range(K):
+            for k in range(r % 2, K - 1, 2):
+                cols[k], cols[k + 1] = np.minimum(cols[k], cols[k + 1]), np.maximum(cols[k], cols[k + 1])
+        s = np.stack(cols, axis=1)
+    else:
+        s = np.sort(x, axis=1)
     n = valid.sum(axis=1)
     lo = np.take_along_axis(s, ((n - 1) // 2)[:, None, None], axis=1)[:, 0]
     hi = np.take_along_axis(s, (n // 2)[:, None, None], axis=1)[:, 0]
