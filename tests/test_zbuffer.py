@@ -85,3 +85,22 @@ def test_dense_meshes_and_distorted_cameras_are_ray_cast():
     assert not renderer.rasterises(s.views[0], 100)  # 20k faces, 7.5k pixels
     distorted = syn.curved_scene(n_faces=2000, n_views=2, width=400, height=300, camera_model="OPENCV")
     assert not DepthRenderer(distorted.vertices, distorted.faces).rasterises(distorted.views[0], 400)
+
+
+def test_a_camera_inside_the_mesh_is_ray_cast(monkeypatch):
+    """Many faces reaching behind the camera: the renderer falls back to the ray cast."""
+    import frontex_sfm.texturing.zbuffer as zb
+
+    s = syn.curved_scene(n_faces=4000, n_views=1, width=400, height=300)
+    inside = make_view("in", "PINHOLE", 400, 300, [300, 300, 200, 150], *syn.look_at(
+        np.array([0.0, 0.0, 0.6]), np.array([1.0, 0.0, 0.6])))
+    h, w = buffer_shape(inside, 400)
+    assert ZBuffer(s.vertices, s.faces).depth(inside.R, inside.center, inside.K, (h, w),
+                                              np.array([1.0, 1.0])) is None
+    ref = render_depth(RayCaster(s.vertices, s.faces), inside, 400).depth
+    got = DepthRenderer(s.vertices, s.faces).render(inside, 400).depth
+    assert np.isfinite(ref).all()  # the vase's inside all around
+    np.testing.assert_array_equal(got, ref)
+    monkeypatch.setattr(zb, "MAX_CONE_FACES", 10**9)  # rasterised all the same: the same depths
+    _, _, mismatch, off = _compare(s.vertices, s.faces, inside)
+    assert mismatch <= 2e-4 * h * w and off <= 2e-4 * h * w

@@ -16,6 +16,7 @@ hidden while its other half is not.
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass
 
 import cv2
@@ -156,6 +157,13 @@ class DepthRenderer:
         self._vertices, self._faces = vertices, faces
         self._zbuffer: ZBuffer | None = None
         self._caster: RayCaster | None = None
+        self._lock = threading.Lock()
+
+    def _ray_caster(self) -> RayCaster:
+        with self._lock:  # one tree, even when several threads need it first at once
+            if self._caster is None:
+                self._caster = RayCaster(self._vertices, self._faces)
+            return self._caster
 
     def rasterises(self, view: View, max_side: int = 1024) -> bool:
         """Whether ``view``'s depth map is rasterised (else ray cast)."""
@@ -164,24 +172,25 @@ class DepthRenderer:
 
     def render(self, view: View, max_side: int = 1024) -> DepthMap:
         """The depth map of one photo (buffer long side at most ``max_side``)."""
-        if not self.rasterises(view, max_side):
-            if self._caster is None:
-                self._caster = RayCaster(self._vertices, self._faces)
-            return render_depth(self._caster, view, max_side)
-        if self._zbuffer is None:
-            self._zbuffer = ZBuffer(self._vertices, self._faces)
-        h, w = buffer_shape(view, max_side)
-        scale = np.array([view.width / w, view.height / h])
-        depth = self._zbuffer.depth(view.R, view.center, view.K, (h, w), scale)
-        return _depth_map(depth, scale)
+        if self.rasterises(view, max_side):
+            with self._lock:
+                if self._zbuffer is None:
+                    self._zbuffer = ZBuffer(self._vertices, self._faces)
+            h, w = buffer_shape(view, max_side)
+            scale = np.array([view.width / w, view.height / h])
+            depth = self._zbuffer.depth(view.R, view.center, view.K, (h, w), scale)
+            if depth is not None:
+                return _depth_map(depth, scale)
+            # Many faces reach behind the camera (a camera inside the mesh): ray cast instead.
+        return render_depth(self._ray_caster(), view, max_side)
 
     def prepare(self, views: list[View], max_side: int = 1024) -> None:
         """Build what the photos need up front (before rendering on threads)."""
         raster = [self.rasterises(v, max_side) for v in views]
         if any(raster) and self._zbuffer is None:
             self._zbuffer = ZBuffer(self._vertices, self._faces)
-        if not all(raster) and self._caster is None:
-            self._caster = RayCaster(self._vertices, self._faces)
+        if not all(raster):
+            self._ray_caster()
 
 
 def render_depth_maps(vertices: np.ndarray, faces: np.ndarray, views: list[View], max_side: int = 1024,

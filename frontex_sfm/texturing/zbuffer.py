@@ -10,7 +10,8 @@ row the triangle covers the span between its edges' crossings (edges computed fr
 end, so the two faces of an edge get the same crossing and no pixel centre on it falls between
 them; both ends of a span are included). Faces that reach behind or very near the camera plane
 (their projection is unbounded or ill-conditioned) are tested pixel by pixel instead: inside the
-cone from the camera over the face, and in front of the camera.
+cone from the camera over the face, and in front of the camera. A camera with more than
+MAX_CONE_FACES such faces (inside a mesh, say) gets no rasterised map (None): the caller ray casts.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ from __future__ import annotations
 import numpy as np
 
 _FAR = 1.0e7  # buffer coordinates beyond this (pixels): the face is rasterised by the cone test
+MAX_CONE_FACES = 32  # more faces than this for the cone test (each tests every pixel): None, ray cast instead
 _CHUNK = 1 << 21  # about this many rows or pixels are handled at once (bounded memory)
 
 
@@ -41,10 +43,11 @@ class ZBuffer:
         self.plane = np.einsum("ij,ij->i", self.normal, tri[0])
 
     def depth(self, R: np.ndarray, center: np.ndarray, K: np.ndarray, shape: tuple[int, int],
-              scale: np.ndarray) -> np.ndarray:
+              scale: np.ndarray) -> np.ndarray | None:
         """(h, w) float32 depth map of the pinhole camera with rotation R (cam_from_world),
         centre ``center`` (scene frame) and calibration K (zero skew, COLMAP pixel convention);
-        buffer ``shape`` (h, w) with ``scale`` (2,) full-resolution pixels per buffer pixel."""
+        buffer ``shape`` (h, w) with ``scale`` (2,) full-resolution pixels per buffer pixel.
+        None when more than MAX_CONE_FACES faces reach behind or very near the camera plane."""
         c = np.asarray(center, dtype=np.float64) - self.offset
         cam = (self.local - c) @ R.T
 
@@ -68,7 +71,7 @@ def _max3(a: np.ndarray) -> np.ndarray:
 
 
 def _rasterize(cam_vertices: np.ndarray, faces: np.ndarray, planes, K: np.ndarray, shape: tuple[int, int],
-               scale: np.ndarray) -> np.ndarray:
+               scale: np.ndarray) -> np.ndarray | None:
     """Depth map from camera-frame vertices (V, 3); ``planes(sel)`` gives the camera-frame
     planes ``normal . X = plane`` ((N, 3), (N,)) of the faces ``sel`` (N,)."""
     h, w = shape
@@ -99,13 +102,15 @@ def _rasterize(cam_vertices: np.ndarray, faces: np.ndarray, planes, K: np.ndarra
         f = spans[part]
         _fill_spans(depth, uf[f], vf[f], v_lo[f], v_hi[f], A[part], B[part], C[part], (h, w))
     cone = np.flatnonzero((_max3(zf) > 0) & ~tame)
+    if len(cone) > MAX_CONE_FACES:
+        return None
     if len(cone):
         _fill_cone(depth, cam_vertices, faces[cone], (h, w), intr)
     return depth.reshape(h, w).astype(np.float32)
 
 
 def rasterize_depth(cam_vertices: np.ndarray, faces: np.ndarray, K: np.ndarray, shape: tuple[int, int],
-                    scale: np.ndarray) -> np.ndarray:
+                    scale: np.ndarray) -> np.ndarray | None:
     """(h, w) float32 depth map of a pinhole camera (module docstring) from the vertices in the
     camera frame (V, 3) (``R X + t``); K (3, 3) zero skew; scale (2,) full-resolution pixels per
     buffer pixel."""
