@@ -4,7 +4,7 @@ For every photo a depth map is made at a reduced resolution, through the full CO
 model: the depth of the first face along the ray through every buffer pixel centre. For pinhole
 cameras (SIMPLE_PINHOLE, PINHOLE) the mesh is rasterised (zbuffer.py: the same depths, many
 times cheaper on meshes of large faces, and numpy work that runs on several threads) unless it
-has more faces than about half the depth map's pixels; for those and for cameras with lens
+has more than 0.4 faces per depth-map pixel; for those and for cameras with lens
 distortion the rays are cast with Embree (embreex). A 3D point is seen
 by the photo when it projects inside the image, lies in front of the camera, and nothing in the
 depth map's 3x3 neighbourhood of its pixel is nearer than ``(1 - depth_tolerance)`` times its
@@ -138,15 +138,17 @@ def _depth_map(depth: np.ndarray, scale: np.ndarray) -> DepthMap:
     return DepthMap(depth=depth, near=near, scale=scale)
 
 
-RASTER_FACES_PER_PIXEL = 0.6  # rasterise while the mesh has at most this many faces per depth-map pixel
+RASTER_FACES_PER_PIXEL = 0.4  # rasterise while the mesh has at most this many faces per depth-map pixel
 
 
 class DepthRenderer:
     """Depth maps of the photos of one mesh (module docstring): rasterised for pinhole cameras
     while the mesh has at most RASTER_FACES_PER_PIXEL faces per depth-map pixel, else ray cast
-    with Embree (built on first use). Rasterising costs about 0.5 us per face and runs on
-    several threads; a ray cast about 0.2 us per pixel (plus 1.3 us per face to build the tree
-    once), one thread at a time (embreex holds the GIL). The two give the same depths to float32
+    with Embree (built on first use). Measured per map: rasterising costs about 0.5 us per face
+    (and its numpy work can run on several threads), a ray cast about 0.2 us per pixel plus
+    1.3 us per face once for the tree, one thread at a time (embreex holds the GIL); the
+    threshold is where the CPU seconds break even (a 400k-face mesh in 700k-pixel maps: 0.25 s
+    rasterised, 0.15 s ray cast; 112k faces in 790k pixels: 0.08 s against 0.18 s). The two give the same depths to float32
     rounding (test_zbuffer.py); which one a photo gets depends only on the mesh and the buffer size.
 
     Args:
