@@ -15,7 +15,7 @@ import numpy as np
 from .cameras.up import estimate_up
 from .config.options import TextureOptions
 from .errors import FrontexError
-from .mesh.clean import check_mesh, face_areas_normals
+from .mesh.clean import check_mesh
 from .outputs import check_output_dir, write_json_atomic, write_outputs
 from .progress import StageTimer, log
 from .report.evidence import TexturingEvidence
@@ -26,7 +26,7 @@ from .texturing.baking import bake
 from .texturing.density import plan_density
 from .texturing.seams import seam_steps
 from .texturing.view_selection import select_views
-from .texturing.visibility import RayCaster, render_depth
+from .texturing.visibility import DepthRenderer, render_depth_maps
 from .textured_mesh import TexturedMesh
 
 __all__ = ["Scene", "load_scene", "texture", "summary_lines", "check_output_dir", "write_outputs",
@@ -64,7 +64,8 @@ def texture(scene: Scene, options: TextureOptions | None = None, **overrides) ->
             vertices = np.where(finite[:, None], vertices, vertices[finite].mean(axis=0))
         kept = np.flatnonzero(mesh_check.keep)
         faces = np.asarray(scene.faces, dtype=np.int64)[kept]
-        areas, normals = face_areas_normals(vertices, faces)
+        # The check computed them for all faces (the kept ones have finite vertices).
+        areas, normals = mesh_check.areas[kept], mesh_check.normals[kept]
         summary = mesh_check.summary()
         dropped = summary["nan_faces"] + summary["degenerate_faces"] + summary["duplicate_faces"]
         if dropped:
@@ -73,15 +74,15 @@ def texture(scene: Scene, options: TextureOptions | None = None, **overrides) ->
         if summary["non_manifold_edges"]:
             log.warning("mesh: %d non-manifold edges (textured anyway)", summary["non_manifold_edges"])
     with timer.stage("visibility"):
-        caster = RayCaster(vertices, faces)
-        depth_maps = []
-        for i, view in enumerate(views):
-            depth_maps.append(render_depth(caster, view, options.visibility_resolution))
-            log.info("  depth map %d/%d: %s", i + 1, len(views), view.name)
+        depth_renderer = DepthRenderer(vertices, faces)
+        depth_maps = render_depth_maps(
+            vertices, faces, views, options.visibility_resolution, threads=options.threads,
+            progress=lambda i, view: log.info("  depth map %d/%d: %s", i + 1, len(views), view.name),
+            renderer=depth_renderer)
     with timer.stage("view selection"):
         candidates = select_views(views, depth_maps, vertices, faces, normals, areas,
                                   score=options.score, min_angle_cos=options.min_angle_cos,
-                                  depth_tolerance=options.depth_tolerance)
+                                  depth_tolerance=options.depth_tolerance, threads=options.threads)
         seen = candidates.best >= 0
         _check_frame(seen, depth_maps, scene.mesh_path)
     with timer.stage("seams"):
@@ -156,7 +157,7 @@ def texture(scene: Scene, options: TextureOptions | None = None, **overrides) ->
                     report["faces_unseen"])
     full_face_page = atlas.face_page
     evidence = TexturingEvidence(views=list(views), depth_maps=depth_maps, candidates=candidates.view,
-                                 caster=caster, depth_tolerance=options.depth_tolerance, threads=options.threads,
+                                 caster=depth_renderer.built_ray_caster, depth_tolerance=options.depth_tolerance, threads=options.threads,
                                  peak_bytes=dict(timer.peak_bytes), photo_notes=left_out)
     return TexturedMesh(
         vertices=vertices[atlas.vertex_source],

@@ -27,7 +27,8 @@ from __future__ import annotations
 import maxflow
 import numpy as np
 
-from .adjacency import face_adjacency
+from .adjacency import face_adjacency_edges
+from .superfaces import build_superfaces, patch_faces
 from ..progress import log
 from .view_selection import ViewCandidates
 
@@ -40,14 +41,8 @@ def shared_edges(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, n
     Returns:
         pairs: (E, 2) int64 face indices; length: (E,) float64 scene units.
     """
-    pairs = face_adjacency(faces)
-    fa, fb = faces[pairs[:, 0]], faces[pairs[:, 1]]
-    common = (fa[:, :, None] == fb[:, None, :]).any(axis=2)  # (E, 3) corners of fa also in fb
-    # The two shared corners: first and last True of each row.
-    first = np.argmax(common, axis=1)
-    last = 2 - np.argmax(common[:, ::-1], axis=1)
-    rows = np.arange(len(pairs))
-    length = np.linalg.norm(vertices[fa[rows, first]] - vertices[fa[rows, last]], axis=1)
+    pairs, edge = face_adjacency_edges(faces)
+    length = np.linalg.norm(vertices[edge[:, 0]] - vertices[edge[:, 1]], axis=1)
     return pairs.astype(np.int64), length
 
 
@@ -62,99 +57,138 @@ class _Energy:
         self.pairs = pairs
         self.weight = seam_cost * edge_px  # (E,)
         self.colour = face_colour  # (F, K, 3) levelled face means per candidate, or None
+        # (F K, 3) float64 rows: a face's colour in its candidate column k is row f K + k.
+        self._colour_rows = None if face_colour is None else \
+            np.asarray(face_colour, dtype=np.float64).reshape(-1, 3)
         self.colour_scale = colour_scale
+
+    def column(self, faces: np.ndarray | None, label) -> np.ndarray:
+        """(N,) int64 candidate column k with ``view[f, k] == label`` of faces (N,) (None: all),
+        -1 where the photo is not a candidate; ``label`` one photo or one per face."""
+        view = self.view if faces is None else self.view[faces]
+        label = np.asarray(label)
+        out = np.full(len(view), -1, dtype=np.int64)
+        # Candidates of a face are distinct photos: at most one column matches.
+        for k in range(view.shape[1] - 1, -1, -1):
+            out[view[:, k] == label] = k
+        out[np.broadcast_to(label < 0, out.shape)] = -1
+        return out
+
+    def colour_at(self, faces: np.ndarray, column: np.ndarray) -> np.ndarray:
+        """(N, 3) float64 colour of faces (N,) in their candidate ``column`` (N,) (NaN: -1)."""
+        out = self._colour_rows[faces * self.view.shape[1] + np.maximum(column, 0)]
+        out[column < 0] = np.nan
+        return out
 
     def data_cost(self, faces: np.ndarray, label: np.ndarray) -> np.ndarray:
         """D_f(label_f) for faces (N,) and photos label (N,); inf where not a candidate."""
-        match = self.view[faces] == label[:, None]
-        cost = np.where(match, self.data[faces], np.inf).min(axis=1)
-        return cost
+        k = self.column(faces, label)
+        return np.where(k >= 0, self.data[faces, np.maximum(k, 0)], np.inf)
 
-    def _edge_colour(self, edges: np.ndarray, label: np.ndarray) -> np.ndarray:
+    def edge_colour(self, edges: np.ndarray, label: np.ndarray) -> np.ndarray:
         """(N, 3) colour photo ``label`` shows along edges ``edges``: the mean of the two faces'
         colours in that photo where known; NaN if neither is."""
         f, g = self.pairs[edges, 0], self.pairs[edges, 1]
-        cf = _lookup(self.view, self.colour, f, label)
-        cg = _lookup(self.view, self.colour, g, label)
-        both = np.stack([cf, cg])
-        n = np.isfinite(both[..., 0]).sum(axis=0)
-        s = np.nansum(both, axis=0)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            return np.where(n[:, None] > 0, s / np.maximum(n, 1)[:, None], np.nan)
+        return _mean_known(self.colour_at(f, self.column(f, label)), self.colour_at(g, self.column(g, label)))
 
     def smooth_cost(self, edges: np.ndarray, la: np.ndarray, lb: np.ndarray) -> np.ndarray:
         """V_fg(la, lb) for edges (N,) with labels la of the first face, lb of the second."""
-        factor = np.ones(len(edges))
-        differ = la != lb
-        if self.colour is not None and differ.any():
-            e = edges[differ]
-            d = np.abs(self._edge_colour(e, la[differ]) - self._edge_colour(e, lb[differ])).max(axis=1)
-            # Unknown colour (neither face seen at its samples): the middle of the range.
-            d = np.where(np.isfinite(d), np.minimum(d / self.colour_scale, COLOUR_CAP), COLOUR_CAP / 2)
-            factor[differ] += d
-        return np.where(differ, self.weight[edges] * factor, 0.0)
+        if self.colour is None:
+            return self.smooth_from_colours(edges, la != lb, None, None)
+        return self.smooth_from_colours(edges, la != lb, self.edge_colour(edges, la), self.edge_colour(edges, lb))
+
+    def smooth_from_colours(self, edges: np.ndarray, differ: np.ndarray, ca: np.ndarray | None,
+                            cb: np.ndarray | None) -> np.ndarray:
+        """V_fg for edges (N,) whose two labels differ where ``differ`` (N,), from the colours
+        (N, 3) the two photos show along each edge (:meth:`edge_colour`; None without colours)."""
+        if self.colour is None:
+            return np.where(differ, self.weight[edges], 0.0)
+        diff = np.abs(ca - cb)
+        d = np.maximum(np.maximum(diff[:, 0], diff[:, 1]), diff[:, 2])  # largest channel (NaN stays)
+        # Unknown colour (neither face seen at its samples): the middle of the range.
+        d = np.where(np.isfinite(d), np.minimum(d / self.colour_scale, COLOUR_CAP), COLOUR_CAP / 2)
+        return np.where(differ, self.weight[edges] * (1.0 + d), 0.0)
 
     def total(self, label: np.ndarray) -> float:
-        all_faces = np.arange(len(label))
         seen = label >= 0
-        d = self.data_cost(all_faces[seen], label[seen]).sum()
-        e = np.flatnonzero(seen[self.pairs[:, 0]] & seen[self.pairs[:, 1]])
-        v = self.smooth_cost(e, label[self.pairs[e, 0]], label[self.pairs[e, 1]]).sum()
-        return float(d + v)
+        current = self.column(None, label)
+        d = self.data[seen, current[seen]].sum()
+        f, g = self.pairs[:, 0], self.pairs[:, 1]
+        e = np.flatnonzero(seen[f] & seen[g] & (label[f] != label[g]))  # edges of equal photos cost 0
+        f, g = f[e], g[e]
+        lf, lg = label[f], label[g]
+        differ = np.ones(len(e), dtype=bool)
+        if self.colour is None:
+            v = self.smooth_from_colours(e, differ, None, None)
+        else:
+            c_f = _mean_known(self.colour_at(f, current[f]), self.colour_at(g, self.column(g, lf)))
+            c_g = _mean_known(self.colour_at(f, self.column(f, lg)), self.colour_at(g, current[g]))
+            v = self.smooth_from_colours(e, differ, c_f, c_g)
+        return float(d + v.sum())
 
 
-def _lookup(view: np.ndarray, colour: np.ndarray, faces: np.ndarray, label: np.ndarray) -> np.ndarray:
-    """colour[f, k] for the column k where view[f, k] == label (NaN if label is not a candidate)."""
-    match = view[faces] == label[:, None]
-    k = np.argmax(match, axis=1)
-    out = colour[faces, k].astype(np.float64)
-    out[~match.any(axis=1)] = np.nan
+def _mean_known(cf: np.ndarray, cg: np.ndarray) -> np.ndarray:
+    """Mean of two (N, 3) colours where both are known, the known one where one is, NaN else
+    (a colour is known or NaN in all three channels)."""
+    out = (cf + cg) / 2
+    only_g = np.isnan(cf[:, 0])
+    only_f = np.isnan(cg[:, 0])
+    out[only_g] = cg[only_g]
+    out[only_f] = cf[only_f]
     return out
 
 
-def _expand(energy: _Energy, label: np.ndarray, alpha: int) -> np.ndarray | None:
-    """One alpha-expansion move: the new labelling, or None if no face switches."""
+def _expand(energy: _Energy, label: np.ndarray, alpha: int, free: np.ndarray | None = None) -> np.ndarray | None:
+    """One alpha-expansion move: the new labelling, or None if no face switches. With ``free``
+    (F,) bool only those faces may switch (the others keep their photo)."""
     view, pairs = energy.view, energy.pairs
-    var_mask = (view == alpha).any(axis=1) & (label != alpha) & (label >= 0)
+    at_alpha = energy.column(None, alpha)  # candidate column of alpha and of the current photo
+    current = energy.column(None, label)
+    var_mask = (at_alpha >= 0) & (label != alpha) & (label >= 0)
+    if free is not None:
+        var_mask &= free
     var = np.flatnonzero(var_mask)
     if len(var) == 0:
         return None
     node = np.full(len(label), -1, dtype=np.int64)
     node[var] = np.arange(len(var))
-    alpha_arr = np.full(len(var), alpha, dtype=label.dtype)
-    cost0 = energy.data_cost(var, label[var])  # keep the current photo
-    cost1 = energy.data_cost(var, alpha_arr)  # switch to alpha
+    cost0 = np.where(current[var] >= 0, energy.data[var, np.maximum(current[var], 0)], np.inf)  # keep
+    cost1 = energy.data[var, at_alpha[var]]  # switch to alpha
     # Edges with at least one variable end (both ends must be seen faces).
     ok = (label[pairs[:, 0]] >= 0) & (label[pairs[:, 1]] >= 0)
     vf, vg = var_mask[pairs[:, 0]], var_mask[pairs[:, 1]]
-    e_both = np.flatnonzero(ok & vf & vg)
-    e_one = np.flatnonzero(ok & (vf ^ vg))
+    edges = np.flatnonzero(ok & (vf | vg))
+    f, h = pairs[edges, 0], pairs[edges, 1]
+    lf, lh = label[f], label[h]
+    # The three seam costs every such edge can take, V(lf, lh), V(lf, alpha) and V(alpha, lh),
+    # from the colours photos lf, lh and alpha show along the edge, each looked up once.
+    if energy.colour is not None:
+        c_f = _mean_known(energy.colour_at(f, current[f]), energy.colour_at(h, energy.column(h, lf)))
+        c_h = _mean_known(energy.colour_at(f, energy.column(f, lh)), energy.colour_at(h, current[h]))
+        c_a = _mean_known(energy.colour_at(f, at_alpha[f]), energy.colour_at(h, at_alpha[h]))
+    else:
+        c_f = c_h = c_a = None
+    A = energy.smooth_from_colours(edges, lf != lh, c_f, c_h)
+    B = energy.smooth_from_colours(edges, lf != alpha, c_f, c_a)
+    C = energy.smooth_from_colours(edges, lh != alpha, c_a, c_h)
+    one = vf[edges] ^ vg[edges]
     # One variable end: a unary term of that face.
-    if len(e_one):
-        f_is_var = vf[e_one]
-        v_face = np.where(f_is_var, pairs[e_one, 0], pairs[e_one, 1])
-        fixed = np.where(f_is_var, pairs[e_one, 1], pairs[e_one, 0])
-        lv, lfix = label[v_face], label[fixed]
-        a_arr = np.full(len(e_one), alpha, dtype=label.dtype)
-        # V is symmetric in its labels up to the edge's orientation; keep the orientation.
-        keep = np.where(f_is_var, energy.smooth_cost(e_one, lv, lfix), energy.smooth_cost(e_one, lfix, lv))
-        switch = np.where(f_is_var, energy.smooth_cost(e_one, a_arr, lfix), energy.smooth_cost(e_one, lfix, a_arr))
-        np.add.at(cost0, node[v_face], keep)
-        np.add.at(cost1, node[v_face], switch)
+    if one.any():
+        f_is_var = vf[edges[one]]
+        v_face = np.where(f_is_var, f[one], h[one])
+        np.add.at(cost0, node[v_face], A[one])
+        np.add.at(cost1, node[v_face], np.where(f_is_var, C[one], B[one]))
     g = maxflow.Graph[float]()
     g.add_nodes(len(var))
-    if len(e_both):
-        f, h = pairs[e_both, 0], pairs[e_both, 1]
-        a_arr = np.full(len(e_both), alpha, dtype=label.dtype)
-        A = energy.smooth_cost(e_both, label[f], label[h])
-        B = energy.smooth_cost(e_both, label[f], a_arr)
-        C = energy.smooth_cost(e_both, a_arr, label[h])
+    both = ~one
+    if both.any():
+        fb, hb, Ab, Cb = f[both], h[both], A[both], C[both]
         # E(x_f, x_h) = A + (C - A) x_f - C x_h + k (1 - x_f) x_h with k = B + C - A >= 0 for a
         # metric (clamped at 0 against rounding).
-        k = np.maximum(B + C - A, 0.0)
-        np.add.at(cost1, node[f], C - A)
-        np.add.at(cost1, node[h], -C)
-        g.add_edges(node[f], node[h], k, np.zeros_like(k))
+        k = np.maximum(B[both] + Cb - Ab, 0.0)
+        np.add.at(cost1, node[fb], Cb - Ab)
+        np.add.at(cost1, node[hb], -Cb)
+        g.add_edges(node[fb], node[hb], k, np.zeros_like(k))
     m = np.minimum(cost0, cost1)
     ids = np.arange(len(var))
     # A node in the sink segment (x = 1, alpha) pays its source capacity.
@@ -168,11 +202,22 @@ def _expand(energy: _Energy, label: np.ndarray, alpha: int) -> np.ndarray | None
     return new
 
 
+COARSE_MIN_FACES = 20_000  # from this many faces on, the graph is cut over patches first
+PATCH_FACES = 16  # about this many faces per patch
+BAND_RINGS = 3  # the face-level pass frees faces this many rings around the patch-level seams
+
+
 def graphcut_labels(vertices: np.ndarray, faces: np.ndarray, candidates: ViewCandidates, *,
                     seam_cost: float = 2.0, colour_scale: float = 10.0, face_colour: np.ndarray | None = None,
                     max_cycles: int = 2, pairs: np.ndarray | None = None,
-                    edge_length: np.ndarray | None = None) -> np.ndarray:
+                    edge_length: np.ndarray | None = None, coarse_min_faces: int = COARSE_MIN_FACES) -> np.ndarray:
     """The photo of every face by alpha-expansion (module docstring).
+
+    On meshes of ``coarse_min_faces`` faces or more, coarse to fine: the same energy is first
+    minimised over patches of about PATCH_FACES faces (superfaces.py), each face takes its
+    patch's photo where that photo sees it (else its best photo), and the face-level moves then
+    free only the faces within BAND_RINGS rings of a seam or of such a face. The result's energy
+    is never above the per-face best's (the better of the two starts is kept).
 
     Args:
         vertices: (V, 3); faces: (F, 3); candidates: from select_views (rejected photos removed).
@@ -182,6 +227,7 @@ def graphcut_labels(vertices: np.ndarray, faces: np.ndarray, candidates: ViewCan
             (face_colours.FaceColours.face_means), or None for a plain Potts term.
         max_cycles: at most this many rounds of moves over all photos.
         pairs, edge_length: from :func:`shared_edges` if already computed.
+        coarse_min_faces: meshes with fewer faces are cut at face level only.
 
     Returns:
         (F,) int32 photo index per face (-1 for faces no photo sees).
@@ -191,23 +237,78 @@ def graphcut_labels(vertices: np.ndarray, faces: np.ndarray, candidates: ViewCan
     ppu = candidates.pixels_per_unit[:, 0].astype(np.float64)
     edge_px = edge_length * 0.5 * (ppu[pairs[:, 0]] + ppu[pairs[:, 1]])
     energy = _Energy(candidates, pairs, edge_px, face_colour, seam_cost, colour_scale)
-    label = candidates.view[:, 0].astype(np.int32).copy()
-    photos = np.unique(candidates.view[candidates.view >= 0]).tolist()
-    e0 = energy.total(label)
+    best = candidates.view[:, 0].astype(np.int32).copy()
+    e0 = energy.total(best)
+    label, free = best, None
+    if len(faces) >= coarse_min_faces:
+        patch = patch_faces(vertices, faces, pairs, PATCH_FACES)
+        coarse = build_superfaces(patch, candidates, face_colour, pairs, edge_px)
+        c_energy = _Energy(coarse.candidates, coarse.pairs, coarse.edge_px, coarse.colour, seam_cost, colour_scale)
+        c_label = _expansions(c_energy, coarse.candidates.view[:, 0].astype(np.int32), max_cycles)
+        label = c_label[patch]
+        unseen = energy.column(None, label) < 0
+        label = np.where(unseen, best, label).astype(np.int32)
+        e_start = energy.total(label)
+        log.debug("graph cut: start from the patches' photos %.4g, per-face best %.4g", e_start, e0)
+        if e_start > e0:
+            label = best
+        # Faces near a patch-level seam or not seen by their patch's photo, and their rings.
+        free = unseen | (best < 0)
+        differ = label[pairs[:, 0]] != label[pairs[:, 1]]
+        free[pairs[differ].ravel()] = True
+        for _ in range(BAND_RINGS):
+            grow = free[pairs[:, 0]] != free[pairs[:, 1]]
+            free[pairs[grow].ravel()] = True
+        log.debug("graph cut: %d patches, %d of %d faces free at face level", len(c_label), int(free.sum()),
+                  len(faces))
+    if free is None:
+        label = _expansions(energy, label, max_cycles)
+    else:
+        label = _band_expansions(candidates, pairs, edge_px, face_colour, seam_cost, colour_scale, label, free,
+                                 max_cycles)
+    e = energy.total(label)
+    log.info("graph-cut labelling: energy %.4g -> %.4g (per-face best), %d faces changed photo",
+             e0, e, int((label != candidates.view[:, 0]).sum()))
+    return label
+
+
+def _band_expansions(candidates: ViewCandidates, pairs: np.ndarray, edge_px: np.ndarray,
+                     face_colour: np.ndarray | None, seam_cost: float, colour_scale: float, label: np.ndarray,
+                     free: np.ndarray, max_cycles: int) -> np.ndarray:
+    """Expansion moves in which only the ``free`` faces may switch, solved on the sub-problem of
+    the free faces, their fixed neighbours and the edges at free faces (edges between two fixed
+    faces cost the same in every move), so a move costs in proportion to the band, not the mesh."""
+    at_free = free[pairs[:, 0]] | free[pairs[:, 1]]
+    sub_pairs = pairs[at_free]
+    keep = free.copy()
+    keep[sub_pairs.ravel()] = True
+    faces = np.flatnonzero(keep)
+    index = np.full(len(free), -1, dtype=np.int64)
+    index[faces] = np.arange(len(faces))
+    sub = ViewCandidates(view=candidates.view[faces], score=candidates.score[faces],
+                         pixels_per_unit=candidates.pixels_per_unit[faces])
+    energy = _Energy(sub, index[sub_pairs], edge_px[at_free], None if face_colour is None else face_colour[faces],
+                     seam_cost, colour_scale)
+    out = label.copy()
+    out[faces] = _expansions(energy, label[faces], max_cycles, free[faces])
+    return out
+
+
+def _expansions(energy: _Energy, label: np.ndarray, max_cycles: int, free: np.ndarray | None = None) -> np.ndarray:
+    """Alpha-expansion moves for every photo, repeated until none changes a label (or max_cycles)."""
+    photos = np.unique(energy.view[energy.view >= 0]).tolist()
+    label = label.copy()
     for cycle in range(max_cycles):
         changed = 0
         for alpha in photos:
             # An exact min cut never raises E (keeping every label is one of the cuts).
-            new = _expand(energy, label, int(alpha))
+            new = _expand(energy, label, int(alpha), free)
             if new is not None:
                 changed += int((new != label).sum())
                 label = new
-        log.debug("graph cut cycle %d: %d face switches", cycle + 1, changed)
+        log.debug("graph cut cycle %d: %d switches", cycle + 1, changed)
         if changed == 0:
             break
-    e = energy.total(label)
-    log.info("graph-cut labelling: energy %.4g -> %.4g (per-face best), %d faces changed photo",
-             e0, e, int((label != candidates.view[:, 0]).sum()))
     return label
 
 

@@ -28,6 +28,7 @@ import numpy as np
 
 from ..cameras.view import View, project_points
 from ..progress import log
+from .parallel import thread_map
 from .visibility import DepthMap, points_visible
 
 # Barycentric weights of the sample points of a face: centroid and halfway to each vertex.
@@ -95,7 +96,8 @@ def score_faces(
     to_cam_dot_n = normals @ C - n_dot_c
     z_centroid = centroid @ view.R[2] + view.t[2]
     cand = np.flatnonzero((to_cam_dot_n > 0) & (z_centroid > 0))
-    dist = np.linalg.norm(C - centroid[cand], axis=1)
+    to_cam = C - centroid[cand]
+    dist = np.sqrt(to_cam[:, 0] * to_cam[:, 0] + to_cam[:, 1] * to_cam[:, 1] + to_cam[:, 2] * to_cam[:, 2])
     cos_c = to_cam_dot_n[cand] / np.maximum(dist, 1e-300)
     keep = cos_c > min_angle_cos
     cand, cos_c = cand[keep], cos_c[keep]
@@ -108,12 +110,12 @@ def score_faces(
             & (uv_vert[:, 1] >= 0) & (uv_vert[:, 1] < view.height)
     f = faces[cand]
     all_front = front_vert[f[:, 0]] & front_vert[f[:, 1]] & front_vert[f[:, 2]]
-    cand, cos_c, f = cand[all_front], cos_c[all_front], f[all_front]
-    uv_c, _ = project_points(view, centroid[cand])
+    uv_c, _ = project_points(view, centroid[cand])  # (the centroids are in front: z_centroid > 0)
     with np.errstate(invalid="ignore"):
         inside_c = (uv_c[:, 0] >= 0) & (uv_c[:, 0] < view.width) & (uv_c[:, 1] >= 0) & (uv_c[:, 1] < view.height)
     near_image = in_image[f[:, 0]] | in_image[f[:, 1]] | in_image[f[:, 2]] | inside_c
-    cand, uv_c, cos_c, f = cand[near_image], uv_c[near_image], cos_c[near_image], f[near_image]
+    ok = all_front & near_image  # every corner in front, and near the image
+    cand, uv_c, cos_c, f = cand[ok], uv_c[ok], cos_c[ok], f[ok]
     uv_v = uv_vert[f]
     e1 = uv_v[:, 1] - uv_v[:, 0]
     e2 = uv_v[:, 2] - uv_v[:, 0]
@@ -123,7 +125,7 @@ def score_faces(
     seen_fraction = np.zeros(len(cand))
     small = area_px < SMALL_FACE_PX
     if small.any():
-        vis, _ = points_visible(view, depth_map, centroid[cand[small]], depth_tolerance, uv=uv_c[small])
+        vis, _ = points_visible(view, depth_map, None, depth_tolerance, uv=uv_c[small], z=z_centroid[cand[small]])
         seen_fraction[small] = vis
     large = np.flatnonzero(~small)
     if len(large):
@@ -155,8 +157,10 @@ def select_views(
     score: str = "area_angle_border",
     min_angle_cos: float = 0.1,
     depth_tolerance: float = 0.01,
+    threads: int | None = 1,
 ) -> ViewCandidates:
-    """The K best photos of every face over all photos (streamed: one photo's scores at a time)."""
+    """The K best photos of every face over all photos (streamed: one photo's scores at a time,
+    scored on ``threads`` threads (None: all cores) and merged in photo order)."""
     n_faces = len(faces)
     top_view = np.full((n_faces, k), -1, dtype=np.int32)
     top_score = np.zeros((n_faces, k), dtype=np.float32)
@@ -164,10 +168,13 @@ def select_views(
     cols = np.arange(k)[None, :]
     centroids = vertices[faces].mean(axis=1)
     n_dot_c = np.einsum("ij,ij->i", normals, centroids)
-    for index, (view, depth_map) in enumerate(zip(views, depth_maps)):
-        s, ppu = score_faces(view, depth_map, vertices, faces, normals, areas,
-                             score=score, min_angle_cos=min_angle_cos, depth_tolerance=depth_tolerance,
-                             centroids=centroids, n_dot_c=n_dot_c)
+    def score_one(item):
+        view, depth_map = item
+        return score_faces(view, depth_map, vertices, faces, normals, areas,
+                           score=score, min_angle_cos=min_angle_cos, depth_tolerance=depth_tolerance,
+                           centroids=centroids, n_dot_c=n_dot_c)
+
+    for index, (view, (s, ppu)) in enumerate(zip(views, thread_map(score_one, zip(views, depth_maps), threads))):
         log.debug("view selection: %s scores %d faces", view.name, int((s > 0).sum()))
         # Insert the new score into the rows it enters; ties keep the earlier photo (deterministic).
         rows = np.flatnonzero(s > top_score[:, -1])

@@ -1,7 +1,11 @@
 """Visibility: which points of the mesh each photo really sees.
 
-For every photo a depth map is ray cast (Embree, through trimesh + embreex) at a reduced
-resolution, through the full COLMAP camera model (lens distortion included). A 3D point is seen
+For every photo a depth map is made at a reduced resolution, through the full COLMAP camera
+model: the depth of the first face along the ray through every buffer pixel centre. For pinhole
+cameras (SIMPLE_PINHOLE, PINHOLE) the mesh is rasterised (zbuffer.py: the same depths, many
+times cheaper on meshes of large faces, and numpy work that runs on several threads) unless it
+has more than 0.4 faces per depth-map pixel; for those and for cameras with lens
+distortion the rays are cast with Embree (embreex). A 3D point is seen
 by the photo when it projects inside the image, lies in front of the camera, and nothing in the
 depth map's 3x3 neighbourhood of its pixel is nearer than ``(1 - depth_tolerance)`` times its
 depth. The 3x3 minimum keeps points just behind an occluder's silhouette from counting as seen
@@ -12,15 +16,15 @@ hidden while its other half is not.
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass
 
 import cv2
 import numpy as np
 
 from ..cameras.view import View, cam_to_img, world_to_cam
-
-from embreex import rtcore_scene
-from embreex.mesh_construction import TriangleMesh
+from .parallel import thread_map
+from .zbuffer import ZBuffer
 
 
 class RayCaster:
@@ -38,15 +42,31 @@ class RayCaster:
     """
 
     def __init__(self, vertices: np.ndarray, faces: np.ndarray):
+        from embreex import rtcore_scene
+        from embreex.mesh_construction import TriangleMesh
+
         vertices = np.asarray(vertices, dtype=np.float64)
         faces = np.asarray(faces, dtype=np.int64)
         self.offset = vertices.mean(axis=0)
         local = vertices - self.offset
         self._scene = rtcore_scene.EmbreeScene()
         TriangleMesh(scene=self._scene, vertices=local.astype(np.float32), indices=faces.astype(np.int32))
+        # embreex builds the BVH on the first query: build it here, before any thread may query.
+        self._scene.run(np.zeros((1, 3), np.float32), np.ones((1, 3), np.float32))
         tri = local[faces]
         self._v0 = tri[:, 0]
         self._n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+
+    def depth_along(self, origin: np.ndarray, directions: np.ndarray) -> np.ndarray:
+        """Ray parameter (N,) float32 of the first hit (inf for none) along ``origin + s *
+        direction`` (one (3,) origin, (N, 3) directions), as Embree returns it (float32, enough
+        for the visibility test's tolerance; no recomputation on the hit face)."""
+        directions = np.ascontiguousarray(directions, dtype=np.float32).reshape(-1, 3)
+        origins = np.ascontiguousarray(np.broadcast_to(np.asarray(origin, dtype=np.float64) - self.offset,
+                                                       directions.shape), dtype=np.float32)
+        s = np.asarray(self._scene.run(origins, directions, query="DISTANCE"), dtype=np.float32)
+        s[s >= np.float32(1e37)] = np.inf  # embreex's "no hit": the initial tfar stays
+        return s
 
     def first_hit(self, origins: np.ndarray, directions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Cast rays ``origin + s * direction`` (scene frame, (N, 3) each, or one (3,) origin).
@@ -95,19 +115,106 @@ def render_depth(caster: RayCaster, view: View, max_side: int = 1024) -> DepthMa
     """Ray cast the depth map of one photo through its full camera model."""
     h, w = buffer_shape(view, max_side)
     scale = np.array([view.width / w, view.height / h])
-    cols, rows = np.meshgrid(np.arange(w) + 0.5, np.arange(h) + 0.5)
-    pixels = np.stack([cols.ravel() * scale[0], rows.ravel() * scale[1]], axis=1)
-    normalized = np.asarray(view.camera.cam_from_img(pixels), dtype=np.float64).reshape(-1, 2)
+    if view.is_pinhole:  # K^-1 [u v 1], separable over the pixel grid
+        K = view.K
+        x = ((np.arange(w) + 0.5) * scale[0] - K[0, 2]) / K[0, 0]
+        y = ((np.arange(h) + 0.5) * scale[1] - K[1, 2]) / K[1, 1]
+        normalized = np.stack([np.tile(x, h), np.repeat(y, w)], axis=1)
+    else:
+        cols, rows = np.meshgrid(np.arange(w) + 0.5, np.arange(h) + 0.5)
+        pixels = np.stack([cols.ravel() * scale[0], rows.ravel() * scale[1]], axis=1)
+        normalized = np.asarray(view.camera.cam_from_img(pixels), dtype=np.float64).reshape(-1, 2)
     valid = np.isfinite(normalized).all(axis=1)
     # Direction R^T (x, y, 1) has camera-frame z = 1, so the hit parameter is the depth z.
     dirs_cam = np.concatenate([normalized, np.ones((len(normalized), 1))], axis=1)[valid]
     dirs = dirs_cam @ view.R
-    depth = np.full(h * w, np.inf)
-    _, s = caster.first_hit(view.center, dirs)
-    depth[valid] = s
-    depth = depth.reshape(h, w).astype(np.float32)
+    depth = np.full(h * w, np.inf, dtype=np.float32)
+    depth[valid] = caster.depth_along(view.center, dirs)
+    return _depth_map(depth.reshape(h, w), scale)
+
+
+def _depth_map(depth: np.ndarray, scale: np.ndarray) -> DepthMap:
     near = cv2.erode(depth, np.ones((3, 3), np.uint8), borderType=cv2.BORDER_REPLICATE)
     return DepthMap(depth=depth, near=near, scale=scale)
+
+
+RASTER_FACES_PER_PIXEL = 0.4  # rasterise while the mesh has at most this many faces per depth-map pixel
+
+
+class DepthRenderer:
+    """Depth maps of the photos of one mesh (module docstring): rasterised for pinhole cameras
+    while the mesh has at most RASTER_FACES_PER_PIXEL faces per depth-map pixel, else ray cast
+    with Embree (built on first use). Measured per map: rasterising costs about 0.5 us per face
+    (and its numpy work can run on several threads), a ray cast about 0.2 us per pixel plus
+    1.3 us per face once for the tree, one thread at a time (embreex holds the GIL); the
+    threshold is where the CPU seconds break even (a 400k-face mesh in 700k-pixel maps: 0.25 s
+    rasterised, 0.15 s ray cast; 112k faces in 790k pixels: 0.08 s against 0.18 s). The two give the same depths to float32
+    rounding (test_zbuffer.py); which one a photo gets depends only on the mesh and the buffer size.
+
+    Args:
+        vertices: (V, 3) float64, scene frame; faces: (F, 3) int, every face occludes.
+    """
+
+    def __init__(self, vertices: np.ndarray, faces: np.ndarray):
+        self._vertices, self._faces = vertices, faces
+        self._zbuffer: ZBuffer | None = None
+        self._caster: RayCaster | None = None
+        self._lock = threading.Lock()
+
+    def _ray_caster(self) -> RayCaster:
+        with self._lock:  # one tree, even when several threads need it first at once
+            if self._caster is None:
+                self._caster = RayCaster(self._vertices, self._faces)
+            return self._caster
+
+    @property
+    def built_ray_caster(self) -> RayCaster | None:
+        """The Embree caster if a ray-cast depth map built it (for reuse, e.g. by the report), else None."""
+        return self._caster
+
+    def rasterises(self, view: View, max_side: int = 1024) -> bool:
+        """Whether ``view``'s depth map is rasterised (else ray cast)."""
+        h, w = buffer_shape(view, max_side)
+        return view.is_pinhole and len(self._faces) <= RASTER_FACES_PER_PIXEL * h * w
+
+    def render(self, view: View, max_side: int = 1024) -> DepthMap:
+        """The depth map of one photo (buffer long side at most ``max_side``)."""
+        if self.rasterises(view, max_side):
+            with self._lock:
+                if self._zbuffer is None:
+                    self._zbuffer = ZBuffer(self._vertices, self._faces)
+            h, w = buffer_shape(view, max_side)
+            scale = np.array([view.width / w, view.height / h])
+            depth = self._zbuffer.depth(view.R, view.center, view.K, (h, w), scale)
+            if depth is not None:
+                return _depth_map(depth, scale)
+            # Many faces reach behind the camera (a camera inside the mesh): ray cast instead.
+        return render_depth(self._ray_caster(), view, max_side)
+
+    def prepare(self, views: list[View], max_side: int = 1024) -> None:
+        """Build what the photos need up front (before rendering on threads)."""
+        raster = [self.rasterises(v, max_side) for v in views]
+        if any(raster) and self._zbuffer is None:
+            self._zbuffer = ZBuffer(self._vertices, self._faces)
+        if not all(raster):
+            self._ray_caster()
+
+
+def render_depth_maps(vertices: np.ndarray, faces: np.ndarray, views: list[View], max_side: int = 1024,
+                      threads: int | None = None, progress=None,
+                      renderer: DepthRenderer | None = None) -> list[DepthMap]:
+    """The depth maps of all photos, ``threads`` at a time (None: all cores), in photo order.
+    ``progress(i, view)`` is called once per photo, in order, as its map is done. ``renderer``:
+    a DepthRenderer of the same mesh to use (and keep, with its trees), else one is made."""
+    renderer = renderer if renderer is not None else DepthRenderer(vertices, faces)
+    renderer.prepare(views, max_side)
+    maps = []
+    for i, (view, depth_map) in enumerate(zip(views, thread_map(lambda v: renderer.render(v, max_side), views,
+                                                                 threads))):
+        maps.append(depth_map)
+        if progress is not None:
+            progress(i, view)
+    return maps
 
 
 def points_visible(
@@ -116,30 +223,33 @@ def points_visible(
     points: np.ndarray,
     depth_tolerance: float = 0.01,
     uv: np.ndarray | None = None,
+    z: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Which of (N, 3) scene-frame points the photo sees (see module docstring).
 
     Args:
         uv: optional (N, 2) projections already computed (COLMAP pixel convention).
+        z: optional (N,) camera-frame depths already computed (``points @ R[2] + t[2]``),
+            with ``uv``.
 
     Returns:
         visible: (N,) bool.
         uv: (N, 2) pixel coordinates in the photo (NaN behind the camera).
     """
-    points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
     if uv is None:
-        cam = world_to_cam(view, points)
+        cam = world_to_cam(view, np.asarray(points, dtype=np.float64).reshape(-1, 3))
         z = cam[:, 2]
         uv, _ = cam_to_img(view.camera, cam)
-    else:
-        z = points @ view.R[2] + view.t[2]
+    elif z is None:
+        z = np.asarray(points, dtype=np.float64).reshape(-1, 3) @ view.R[2] + view.t[2]
     h, w = depth_map.depth.shape
     with np.errstate(invalid="ignore"):
         inside = (z > 0) & (uv[:, 0] >= 0) & (uv[:, 0] < view.width) & (uv[:, 1] >= 0) & (uv[:, 1] < view.height)
-    visible = np.zeros(len(points), dtype=bool)
-    if inside.any():
-        col = np.clip((uv[inside, 0] / depth_map.scale[0]).astype(np.int64), 0, w - 1)
-        row = np.clip((uv[inside, 1] / depth_map.scale[1]).astype(np.int64), 0, h - 1)
-        near = depth_map.near[row, col]
-        visible[inside] = z[inside] * (1.0 - depth_tolerance) <= near
+    visible = np.zeros(len(z), dtype=bool)
+    idx = np.flatnonzero(inside)
+    if len(idx):
+        col = np.clip((uv[idx, 0] / depth_map.scale[0]).astype(np.int64), 0, w - 1)
+        row = np.clip((uv[idx, 1] / depth_map.scale[1]).astype(np.int64), 0, h - 1)
+        near = depth_map.near.ravel()[row * w + col]
+        visible[idx] = z[idx] * (1.0 - depth_tolerance) <= near
     return visible, uv
