@@ -35,3 +35,24 @@ def test_same_bytes_on_any_thread_count(workspace, tmp_path):
         assert other.keys() == one.keys()
         for name in one:
             assert other[name] == one[name], f"{name} differs between 1 and {n} threads"
+
+
+def test_cli_threads_1_and_default_write_the_same_bytes(pinhole_ws, tmp_path, cli):
+    """The issue's promise as a user checks it: ``--threads 1`` and the default (all cores) give
+    the same bytes in every file, report.json and report.html included (the provenance leaves
+    the speed-only flag out)."""
+    _, ws = pinhole_ws
+    outputs = []
+    for name, extra in (("default", []), ("one", ["--threads", "1"]), ("two", ["--threads=2"])):
+        out = tmp_path / "out"
+        code, err = cli("texture", "--colmap", ws / "sparse" / "0", "--images", ws / "images",
+                        "--mesh", ws / "meshed-poisson.ply", "-o", out, "-q", *extra)
+        assert code == 0, err
+        outputs.append({p.name: p.read_bytes() for p in sorted(out.iterdir()) if p.is_file()})
+        (tmp_path / name).mkdir()
+        out.rename(tmp_path / name / "out")
+    assert "report.json" in outputs[0] and "report.html" in outputs[0]
+    for other in outputs[1:]:
+        assert other.keys() == outputs[0].keys()
+        for name in outputs[0]:
+            assert other[name] == outputs[0][name], f"{name} differs with another thread count"

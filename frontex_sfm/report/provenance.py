@@ -35,12 +35,32 @@ def command_line(argv: Sequence[str]) -> Iterator[None]:
         _COMMAND_LINE.reset(token)
 
 
+#: Options that change only the speed, never a result: left out of the provenance, so that
+#: ``--threads 1`` and the default write the same bytes.
+SPEED_ONLY_OPTIONS = ("threads",)
+
+
+def _without_speed_flags(argv: Sequence[str]) -> list[str]:
+    """``argv`` without ``--threads N`` / ``--threads=N``."""
+    flags = {"--" + name.replace("_", "-") for name in SPEED_ONLY_OPTIONS}
+    out: list[str] = []
+    skip = False
+    for arg in argv:
+        if skip:
+            skip = False
+        elif arg in flags:
+            skip = True
+        elif arg.split("=", 1)[0] not in flags:
+            out.append(arg)
+    return out
+
+
 def invocation() -> dict:
-    """``{"command_line": [...]}`` in the CLI, ``{"python_api": "frontex_sfm.texture(scene, options)"}``
-    from Python."""
+    """``{"command_line": [...]}`` in the CLI (without speed-only flags such as ``--threads``),
+    ``{"python_api": "frontex_sfm.texture(scene, options)"}`` from Python."""
     argv = _COMMAND_LINE.get()
     if argv is not None:
-        return {"command_line": list(argv)}
+        return {"command_line": _without_speed_flags(argv)}
     return {"python_api": "frontex_sfm.texture(scene, options)"}
 
 
@@ -108,7 +128,7 @@ def provenance(mesh_path, views: Iterable, texture_options, sources: dict | None
     """The ``provenance`` entry of report.json (export options are added when the files are
     written: :func:`with_export_options`)."""
     return {"versions": versions(), **invocation(), "inputs": inputs(mesh_path, views, sources),
-            "options": {"texture": texture_options.model_dump(mode="json")}}
+            "options": {"texture": texture_options.model_dump(mode="json", exclude=set(SPEED_ONLY_OPTIONS))}}
 
 
 def with_export_options(entry: dict, export_options, timings: bool) -> dict:
