@@ -218,7 +218,8 @@ def test_report_json_provenance_and_names(pinhole_ws, tmp_path, cli):
     assert set(photos) == set(report["photos"])
     for name, entry in photos.items():
         assert entry["bytes"] == (ws / "images" / name).stat().st_size
-    assert set(prov["options"]["texture"]) == set(TextureOptions.model_fields)
+    # every option after defaults, but the speed-only threads (the bytes do not depend on it)
+    assert set(prov["options"]["texture"]) == set(TextureOptions.model_fields) - {"threads"}
     assert prov["options"]["texture"]["gutter"] == 3
     assert prov["options"]["export"] == ExportOptions(formats=["glb"]).model_dump(mode="json")
     # the photo of every face by name; null where no photo sees it
