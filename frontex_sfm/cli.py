@@ -65,6 +65,11 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help()
         return 1
     setup_logging(quiet=args.quiet, verbose=args.verbose)
+    from .config.cli_flags import deprecation_warnings
+    from .progress import log
+
+    for warning in deprecation_warnings(args):
+        log.warning("%s", warning)
     try:
         return int(args._module.main(args) or 0)
     except FrontexError as exc:

@@ -1,23 +1,32 @@
 """Writing results: output folders checked before any work, files staged and moved into place.
 
 Nothing is half-written: every file goes to a temporary name in the output folder first and is
-renamed into place only when complete.
+renamed into place only when complete. :func:`prepare_output` is the one rule for output folders
+that every command applies before any work (inputs are never written over, folders frontex did
+not write are left alone unless ``--overwrite``); :func:`write_marker` marks what frontex wrote.
 """
 
 from __future__ import annotations
 
-import json
 import os
 import shutil
-import tempfile
 from pathlib import Path
 
 from .config.options import ExportOptions
 from .errors import FrontexError
+from .files import fix_modes, make_temp_dir, write_atomic, write_json_atomic
 from .textured_mesh import TexturedMesh
 
 
-def check_output_dir(output_dir: str | Path) -> Path:
+#: Written into every output folder frontex fills; a folder with files but without it was not
+#: made by frontex, and is refused unless the user says ``--overwrite``.
+MARKER_NAME = ".frontex-output"
+MARKER_TEXT = "This folder holds output of frontex_sfm; frontex may replace the files it wrote here.\n"
+#: Hidden names of frontex's own temporary files and folders (left by an interrupted run).
+_OWN_TEMPORARY = (".frontex-partial-", f"{MARKER_NAME}.")
+
+
+def check_output_dir(output_dir: str | Path, flag: str = "-o/--output") -> Path:
     """Refuse, before any work, an output folder that cannot be made or written.
 
     Nothing is created here: the nearest existing folder on the way must be a writable folder.
@@ -28,29 +37,106 @@ def check_output_dir(output_dir: str | Path) -> Path:
         probe = probe.parent
     if not probe.is_dir():
         what = "is a file" if probe == output_dir else f"cannot be made: {probe} is a file"
-        raise FrontexError(f"output folder {output_dir} {what}. Choose another -o/--output.")
+        raise FrontexError(f"output folder {output_dir} {what}. Choose another {flag}.")
     if not os.access(probe, os.W_OK | os.X_OK):
         raise FrontexError(f"output folder {output_dir} cannot be written: no write permission on {probe}. "
-                           "Choose another -o/--output.")
+                           f"Choose another {flag}.")
     return output_dir
 
 
+def _real(path: str | Path) -> Path:
+    """Absolute, '..' removed, symlinks followed (also of a path that does not exist yet)."""
+    return Path(os.path.realpath(Path(path).expanduser()))
+
+
+def _within(path: Path, folder: Path) -> bool:
+    return path == folder or folder in path.parents
+
+
+def overlap_problem(output: str | Path, label: str, input_path: str | Path, *, container: bool = False,
+                    flag: str = "-o/--output") -> str | None:
+    """Why ``output`` may not be written with ``input_path`` as an input, or None.
+
+    Refused always: the output is the input, holds it (its files could be replaced), or sits
+    inside it. A ``container`` input (a COLMAP workspace) may hold the output (the default
+    ``WORKSPACE/frontex``), as long as the output overlaps none of the parts read from it
+    (those are given as inputs of their own). Paths are compared with symlinks followed.
+    """
+    out, inp = _real(output), _real(input_path)
+    if out == inp:
+        how = "is"
+    elif _within(inp, out):
+        how = "holds"
+    elif _within(out, inp) and not container and Path(input_path).is_dir():
+        how = "sits inside"
+    else:
+        return None
+    return (f"{flag} {output} overlaps the input {label} {input_path} (the output {how} it): frontex "
+            "never writes over, into or around what it reads. Choose an output folder apart from the inputs.")
+
+
+def foreign_files(output: str | Path, marker_names: tuple[str, ...] = (MARKER_NAME,)) -> list[str]:
+    """Names in an existing output folder when it holds files but none of ``marker_names``
+    (so frontex did not write it); [] for a new, empty or frontex-written folder."""
+    output = Path(output)
+    if not output.is_dir():
+        return []
+    names = sorted(n for n in os.listdir(output) if not n.startswith(_OWN_TEMPORARY))
+    if not names or any(m in names for m in marker_names):
+        return []
+    return names
+
+
+def prepare_output(output: str | Path, inputs: dict[str, str | Path | None] | None = None, *,
+                   overwrite: bool = False, containers: tuple[str, ...] = ("workspace",),
+                   flag: str = "-o/--output", marker_names: tuple[str, ...] = (MARKER_NAME,)) -> Path:
+    """The one output-folder rule of every command, checked before any work.
+
+    Refused, with the paths named: a folder that cannot be made or written; an output that is,
+    holds or sits inside an input (``inputs``: label -> path; a label in ``containers`` may hold
+    the output, see :func:`overlap_problem`), whatever ``overwrite`` says; an existing folder
+    with files but without frontex's marker (:data:`MARKER_NAME`), unless ``overwrite``. Nothing
+    is created here; :func:`write_marker` marks the folder when its files are written.
+    """
+    output = check_output_dir(output, flag)
+    for label, path in (inputs or {}).items():
+        if path is None:
+            continue
+        problem = overlap_problem(output, label, path, container=label in containers, flag=flag)
+        if problem:
+            raise FrontexError(problem)
+    foreign = foreign_files(output, marker_names)
+    if foreign and not overwrite:
+        shown = ", ".join(foreign[:3]) + (", ..." if len(foreign) > 3 else "")
+        raise FrontexError(f"{flag} {output} already holds files that frontex did not write ({shown}; no "
+                           f"{MARKER_NAME} marker in it), which could be replaced. Choose a new or empty "
+                           "folder, or give --overwrite to write there anyway (files of the same names are "
+                           "replaced, the others are kept).")
+    return output
+
+
+def write_marker(folder: str | Path) -> Path:
+    """Mark ``folder`` as written by frontex (same bytes every time, so outputs stay reproducible)."""
+    return write_atomic(Path(folder) / MARKER_NAME, MARKER_TEXT)
+
+
 def write_outputs(mesh: TexturedMesh, output_dir: str | Path, export: ExportOptions | None = None,
-                  basename: str = "model", timings: bool = False) -> list[Path]:
+                  basename: str = "model", timings: bool = False, overwrite: bool = False) -> list[Path]:
     """Write the model in every requested format plus report.json into output_dir.
 
     All files are first written into a temporary folder inside output_dir and moved into place
     only when every one of them is complete, so a failure leaves no partial model (files of an
     earlier run of the same names stay as they were until then). report.json holds the figures
     of the run but not the seconds per stage unless ``timings``: the same input and options then
-    give the same bytes in every file.
+    give the same bytes in every file. A folder holding files frontex did not write is refused
+    unless ``overwrite`` (:func:`prepare_output`; the commands check it, and the inputs, first).
     """
     export = export or ExportOptions()
-    output_dir = check_output_dir(output_dir)
+    output_dir = prepare_output(output_dir, overwrite=overwrite)
     created = not output_dir.exists()
     try:
         output_dir.mkdir(parents=True, exist_ok=True)
-        staging = Path(tempfile.mkdtemp(dir=output_dir, prefix=".frontex-partial-"))
+        staging = make_temp_dir(output_dir, ".frontex-partial-")
     except OSError as exc:
         raise FrontexError(f"output folder {output_dir} cannot be written ({exc.strerror}). "
                            "Choose another -o/--output.") from None
@@ -63,14 +149,9 @@ def write_outputs(mesh: TexturedMesh, output_dir: str | Path, export: ExportOpti
         report = mesh.report if timings else {k: v for k, v in mesh.report.items() if k != "seconds"}
         write_json_atomic(staging / "report.json", report)
         listed.append(staging / "report.json")
-        # The temporary files are 0600 (mkstemp); give them what a plain new file would get.
-        probe = staging / ".mode"
-        probe.touch()
-        mode = probe.stat().st_mode & 0o777
-        probe.unlink()
+        write_marker(staging)
+        fix_modes(staging)  # what a plain new file gets, whatever the writers used
         names = list(dict.fromkeys([p.name for p in listed] + sorted(os.listdir(staging))))
-        for name in names:
-            os.chmod(staging / name, mode)
         for name in names:
             os.replace(staging / name, output_dir / name)
         done = True
@@ -85,16 +166,3 @@ def write_outputs(mesh: TexturedMesh, output_dir: str | Path, export: ExportOpti
             except OSError:
                 pass
     return [output_dir / name for name in names]
-
-
-def write_json_atomic(path: Path, data) -> None:
-    """Write JSON through a temporary file in the same folder, then rename (no half-written file)."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as fh:
-            json.dump(data, fh, indent=1, sort_keys=False)
-            fh.write("\n")
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise

@@ -15,6 +15,7 @@ import numpy as np
 from .cameras.view import View
 from .config.options import CheckOptions
 from .errors import FrontexError, InputFileError
+from .photos import check_photo_paths, photo_problem  # noqa: F401  (photo_problem: re-exported)
 from .progress import log
 
 
@@ -35,38 +36,6 @@ class Scene:
     faces: np.ndarray
     mesh_path: Path | None = None
     notes: dict = field(default_factory=dict)
-
-
-def photo_problem(view: View) -> str | None:
-    """Why a view's photo cannot be used (missing, unreadable, wrong size), or None.
-
-    Reads the image header only (Pillow), so checking every photo before the run is cheap;
-    formats Pillow does not know are decoded with OpenCV instead. The size is the stored one
-    (EXIF orientation ignored, as COLMAP and :func:`frontex_sfm.texturing.baking.read_photo` do).
-    """
-    path = view.image_path
-    if path is None:
-        return "no photo file is known for it"
-    path = Path(path)
-    if not path.is_file():
-        return f"{path} not found" if not path.exists() else f"{path} is not a file"
-    try:
-        from PIL import Image, UnidentifiedImageError
-
-        with Image.open(path) as image:
-            width, height = image.size
-    except (UnidentifiedImageError, OSError, ValueError, SyntaxError):
-        import cv2
-
-        image = cv2.imread(str(path), cv2.IMREAD_COLOR | cv2.IMREAD_IGNORE_ORIENTATION)
-        if image is None:
-            return f"{path} could not be read as an image"
-        height, width = image.shape[:2]
-    if (width, height) != (view.width, view.height):
-        return (f"{path} is {width}x{height} pixels but its camera says {view.width}x{view.height} "
-                "(use the photos the cameras were computed from; for COLMAP's undistorted "
-                "workspace: dense/0/images)")
-    return None
 
 
 def _check_photos(views: list[View], images_dir: Path | None, strict: bool, source: str,
@@ -101,7 +70,7 @@ def _check_photos(views: list[View], images_dir: Path | None, strict: bool, sour
 def load_scene(*, mesh: str | Path, colmap: str | Path | None = None, images: str | Path | None = None,
                cameras: str | Path | None = None, views: list[View] | None = None,
                strict: bool = False, control: str | Path | None = None,
-               check_options: CheckOptions | None = None) -> Scene:
+               check_options: CheckOptions | None = None, allow_photos_outside: bool = False) -> Scene:
     """Load cameras and mesh.
 
     Args:
@@ -119,6 +88,8 @@ def load_scene(*, mesh: str | Path, colmap: str | Path | None = None, images: st
             frame, for a mesh that lives in that frame (CAD or survey model). The check's result
             is in ``scene.notes["check"]``.
         check_options: thresholds and the two choices above.
+        allow_photos_outside: read photos whose COLMAP image name, or a symlink in the photos
+            folder, leads outside ``images`` (refused otherwise: :func:`frontex_sfm.photos.check_photo_paths`).
     """
     from .cameras.colmap_source import load_colmap_views
     from .mesh.load import load_mesh
@@ -137,6 +108,7 @@ def load_scene(*, mesh: str | Path, colmap: str | Path | None = None, images: st
             if not Path(images).is_dir():
                 raise InputFileError(images, "is not a folder.", "Give the folder that holds the photos.")
             views = load_colmap_views(source, images)
+            check_photo_paths(views, Path(images), allow_photos_outside, f"the COLMAP model {source}")
         views = _check_photos(views, Path(images) if images else None, strict, str(source), notes)
     if control is not None:
         model_dir = colmap if colmap is not None else cameras

@@ -98,13 +98,32 @@ def test_bad_photo_is_skipped_like_an_absent_one(pinhole_ws, copy_ws, tmp_path, 
     assert not (tmp_path / "strict").exists()
 
 
+def damage_png_pixels(photo: Path) -> None:
+    """Flip bytes inside the first IDAT chunk's compressed data and fix its CRC: the header and
+    every chunk check out, only inflating the pixels fails."""
+    import struct
+    import zlib
+
+    data = bytearray(photo.read_bytes())
+    pos = 8
+    while pos < len(data):
+        (n,) = struct.unpack(">I", data[pos:pos + 4])
+        if data[pos + 4:pos + 8] == b"IDAT":
+            for k in range(pos + 8 + n // 2, pos + 8 + n // 2 + min(64, n // 4)):
+                data[k] ^= 0xFF
+            data[pos + 8 + n:pos + 12 + n] = struct.pack(">I", zlib.crc32(bytes(data[pos + 4:pos + 8 + n])))
+            break
+        pos += 12 + n
+    photo.write_bytes(bytes(data))
+
+
 def test_photo_that_fails_while_baking_is_skipped(pinhole_ws, copy_ws, tmp_path, cli):
-    """A truncated PNG: its header reads (size right), its pixels do not."""
+    """A PNG whose header and chunks are intact but whose pixels do not inflate: only the decode
+    while baking finds it."""
     _, session_ws = pinhole_ws
     ws = copy_ws(session_ws)
     photo = ws / "images" / "photo_004.png"
-    data = photo.read_bytes()
-    photo.write_bytes(data[: len(data) // 3])
+    damage_png_pixels(photo)
     code, err = cli(*texture_args(ws, tmp_path / "out", "-q"))
     assert code == 0, err
     assert any("photo_004.png" in w and "could not be read" in w for w in warnings_of(err)), err
@@ -113,6 +132,38 @@ def test_photo_that_fails_while_baking_is_skipped(pinhole_ws, copy_ws, tmp_path,
     assert report["texels_per_photo"]["photo_004.png"] == 0
     code, err = cli(*texture_args(ws, tmp_path / "strict", "--strict"))
     user_error(code, err, "texture", "photo_004.png", "could not be read")
+    assert not (tmp_path / "strict").exists()
+
+
+@pytest.mark.parametrize("layout", ["png", "jpeg"])
+def test_truncated_photo_is_skipped_before_the_run(pinhole_ws, opencv_ws, copy_ws, tmp_path, cli, layout):
+    """A truncated photo (the end of the file missing) is found before the run and skipped like
+    an absent one: the model is byte for byte the model made without that photo. OpenCV alone
+    decodes a truncated JPEG with its missing part grey, saying so only on stderr."""
+    if layout == "png":
+        root = copy_ws(pinhole_ws[1])
+        sparse, images, mesh, name = root / "sparse" / "0", root / "images", root / "meshed-poisson.ply", "photo_001.png"
+    else:  # the undistorted layout holds JPEG photos
+        root = copy_ws(opencv_ws[1]) / "dense" / "0"
+        sparse, images, mesh, name = root / "sparse", root / "images", root / "meshed-poisson.ply", "photo_001.jpg"
+    args = ("texture", "--colmap", sparse, "--images", images, "--mesh", mesh)
+    code, err = cli(*args, "-o", tmp_path / "ref_all", "-q")
+    assert code == 0, err
+    reference = load_scene(mesh=mesh, colmap=sparse, images=images)
+    reference.views = [v for v in reference.views if v.name != name]
+    write_outputs(texture(reference), tmp_path / "ref")
+    photo = images / name
+    data = photo.read_bytes()
+    photo.write_bytes(data[: len(data) * 2 // 3])
+    code, err = cli(*args, "-o", tmp_path / "out")
+    assert code == 0, err
+    warning = [w for w in warnings_of(err) if "skipping" in w]
+    assert len(warning) == 1 and name in warning[0] and "truncated or damaged" in warning[0], err
+    assert json.loads((tmp_path / "out" / "report.json").read_text())["photos_skipped"] == [name]
+    for model in MODEL:
+        assert (tmp_path / "out" / model).read_bytes() == (tmp_path / "ref" / model).read_bytes(), model
+    code, err = cli(*args, "-o", tmp_path / "strict", "--strict")
+    user_error(code, err, "texture", name, "truncated or damaged", "--strict")
     assert not (tmp_path / "strict").exists()
 
 

@@ -24,6 +24,8 @@ from frontex_sfm.cameras.view import make_view, project_points
 from frontex_sfm.synthetic import camera_rays, cast_pixels, look_at, psnr, render_textured, render_truth
 
 FRONTEX = Path(sys.executable).parent / "frontex"
+from frontex_sfm.outputs import MARKER_NAME  # noqa: E402  (frontex's mark in its output folders)
+
 MODEL_FILES = {"model.glb", "model.wrl", "model.obj", "model.mtl", "model_page0.png", "report.json"}
 MIN_PSNR = 17.0  # dB; correct 18.8-20.8, flipped v 12.5-13.5, flat grey 13.4-13.7
 # New viewpoints (not among the photos): the south facade head-on, and the south-west corner.
@@ -121,7 +123,7 @@ def test_texture_command_writes_a_correct_model_and_reports_it(pinhole_ws, tmp_p
     assert r.returncode == 0, r.stderr
     assert "Traceback" not in r.stderr
     assert MODEL_FILES <= {p.name for p in out.iterdir()}
-    assert not [p for p in out.iterdir() if p.name.startswith(".")]  # no temporary files left
+    assert not [p for p in out.iterdir() if p.name.startswith(".") and p.name != MARKER_NAME]  # no temporary files left
     # progress per stage, then the summary
     for stage in ("mesh check", "visibility", "view selection", "atlas", "baking"):
         assert f"[{stage}] done in" in r.stderr
@@ -177,7 +179,7 @@ def test_same_input_gives_the_same_bytes(opencv_ws, tmp_path, cli):
         code, err = cli("colmap", ws, "--layout", "distorted", "-o", out, "-q")
         assert code == 0, err
         runs.append({p.name: p.read_bytes() for p in out.iterdir()})
-    assert set(runs[0]) == MODEL_FILES
+    assert set(runs[0]) == MODEL_FILES | {MARKER_NAME}
     assert set(runs[0]) == set(runs[1])
     for name in runs[0]:
         assert runs[0][name] == runs[1][name], name
@@ -209,7 +211,7 @@ def test_flags_reach_the_run(pinhole_ws, tmp_path, cli):
     report = json.loads((out / "report.json").read_text())
     assert report["texel_size"] == 0.125
     assert {p.name for p in out.iterdir()} == {"house.glb", "house.obj", "house.mtl", "house_page0.jpg",
-                                              "report.json"}
+                                              "report.json", MARKER_NAME}
     page = cv2.imread(str(out / "house_page0.jpg"))
     # the atlas area at 0.125 units per texel: the painted faces' area over 0.125^2, plus gutters
     assert page.shape[0] * page.shape[1] < 4 * report["texels_painted"] + 4 * report["texels_unseen"]

@@ -13,7 +13,7 @@ import yaml
 from pydantic import BaseModel
 
 from ..config.options import CalibrateOptions, CheckOptions, ExportOptions, TextureOptions
-from .describe import describe_field
+from ..config.describe import describe_field
 from .jobs import Job
 
 KINDS = {

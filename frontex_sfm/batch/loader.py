@@ -19,7 +19,8 @@ from pydantic import BaseModel, ValidationError
 
 from ..config.yaml_lines import LineMap, LineSeq, error_line, load_with_lines
 from ..errors import FrontexError
-from .describe import describe_field, field_at, format_path, format_value
+from ..outputs import overlap_problem
+from ..config.describe import describe_field, field_at, format_path, format_value
 from .jobs import INPUT_FIELDS, Job
 
 TOP_KEYS = ("defaults", "jobs")
@@ -267,10 +268,10 @@ def validate_jobs(jobs: list[LoadedJob]) -> None:
         elif out.exists() and not out.is_dir():
             problems.append(f"{lj.location()}: output {out} is a file; expected a folder.")
         for key, value in _all_inputs(job).items():
-            inside = _is_within(out, value)
-            if _is_within(value, out) or (inside and key != "workspace"):
-                problems.append(f"{lj.location()}: output {out} overlaps the input {key} {value}; "
-                                "outputs are replaced as a whole, so they must be apart from the inputs.")
+            # the rule of every command (outputs.overlap_problem); a batch output is replaced as a whole
+            problem = overlap_problem(out, key, value, container=key == "workspace", flag="output")
+            if problem:
+                problems.append(f"{lj.location()}: {problem}")
     if problems:
         raise FrontexError(f"{len(problems)} problem(s) across the jobs; nothing was run.\n"
                            + "\n".join(f"  {p}" for p in problems))
@@ -289,15 +290,6 @@ def _all_inputs(job: Job) -> dict[str, Path]:
         paths.update({"workspace photos": found.images, "workspace model": found.sparse,
                       "workspace mesh": found.mesh})
     return paths
-
-
-def _is_within(path: Path, folder: Path) -> bool:
-    """True when ``path`` is ``folder`` or inside it."""
-    try:
-        Path(path).absolute().relative_to(Path(folder).absolute())
-        return True
-    except ValueError:
-        return False
 
 
 def load_jobs(paths) -> list[LoadedJob]:

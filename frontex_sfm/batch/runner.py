@@ -22,7 +22,6 @@ import logging
 import os
 import shutil
 import sys
-import tempfile
 import time
 import traceback
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -32,6 +31,7 @@ from pathlib import Path
 from typing import Callable, Iterable, Iterator, Literal, Sequence, Union
 
 from ..errors import FrontexError
+from ..files import make_temp_dir
 from ..progress import LOGGER_NAME, log
 from .jobs import Job
 from .loader import LoadedJob, job_input_problems, load_jobs, validate_jobs
@@ -211,7 +211,7 @@ def _swap_into_place(tmp: Path, out: Path) -> None:
     """Rename the finished ``tmp`` to ``out``; an existing ``out`` is renamed aside, then deleted."""
     old = None
     if out.exists():
-        old = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.old-"))
+        old = make_temp_dir(out.parent, f".{out.name}.old-")
         os.replace(out, old)  # onto the empty folder mkdtemp made: atomic on POSIX
     os.replace(tmp, out)
     if old is not None:
@@ -223,7 +223,7 @@ def _load_scene(job: Job, work: Path):
     correspondences), checked and aligned against control points when it has them."""
     from ..pipeline import load_scene
 
-    kwargs: dict = {"strict": job.texture.strict}
+    kwargs: dict = {"strict": job.texture.strict, "allow_photos_outside": job.texture.allow_photos_outside}
     if job.workspace is not None:
         from ..commands.colmap import find_layout
 
@@ -268,7 +268,7 @@ def _execute(job: Job, work: Path) -> dict:
 
     scene = _load_scene(job, work)
     mesh = texture(scene, job.texture)
-    write_outputs(mesh, work, job.export, basename=job.basename)
+    write_outputs(mesh, work, job.export, basename=job.basename, overwrite=True)  # work: our own new folder
     for line in summary_lines(mesh.report):
         log.info(line)
     return mesh.report
@@ -287,6 +287,8 @@ def run_job(job: Job, force: bool = False, worker: bool = False) -> JobResult:
     out = Path(job.output)
     tmp: Path | None = None
     try:
+        if out.parent.is_dir():
+            _remove_stale(out)  # also when the job is then skipped (docs/batch.md)
         stamp = job_stamp(job)
         previous = _current(out, stamp)
         if not force and previous is not None:
@@ -296,8 +298,7 @@ def run_job(job: Job, force: bool = False, worker: bool = False) -> JobResult:
             raise FrontexError(f"output {out} exists and was not written by frontex run; it is not "
                                "replaced. Choose another output folder or empty it.")
         out.parent.mkdir(parents=True, exist_ok=True)
-        _remove_stale(out)
-        tmp = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.partial-"))
+        tmp = make_temp_dir(out.parent, f".{out.name}.partial-")  # the umask's mode, not 0700
         with _job_log(tmp / LOG_NAME, job.name, worker):
             report = _execute(job, tmp)
         files = sorted(p.relative_to(tmp).as_posix() for p in tmp.rglob("*") if p.is_file())

@@ -9,7 +9,6 @@ from __future__ import annotations
 import json
 import os
 import shutil
-import tempfile
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -128,34 +127,53 @@ def result_json(result: "CalibrationResult") -> dict:
     }
 
 
-def write_outputs(result: "CalibrationResult", output_dir: str | Path) -> Path:
+def write_outputs(result: "CalibrationResult", output_dir: str | Path, overwrite: bool = False) -> Path:
     """Write cameras/images/points3D(.bin, + rigs/frames) and calibration.json into output_dir.
 
     The files are written to a temporary folder beside output_dir first. A new output_dir is then
     that folder renamed; an existing one gets each file replaced by os.replace (other files the
-    user keeps there are left alone).
+    user keeps there are left alone). The output-folder rule of every command applies first
+    (:func:`frontex_sfm.outputs.prepare_output`: never onto an input, a folder frontex did not
+    write only with ``overwrite``).
     """
-    output_dir = Path(output_dir)
-    if output_dir.exists() and not output_dir.is_dir():
-        raise FrontexError(f"{output_dir}: exists and is not a folder; choose another -o/--output.")
+    from ..files import make_temp_dir
+    from ..outputs import prepare_output, write_marker
+
+    output_dir = prepare_output(output_dir, calibration_inputs(result), overwrite=overwrite)
     parent = output_dir.parent if str(output_dir.parent) else Path(".")
     try:
         parent.mkdir(parents=True, exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(prefix=f".{output_dir.name}.tmp-", dir=parent))
+        tmp = make_temp_dir(parent, f".{output_dir.name}.tmp-")
     except OSError as exc:
-        raise FrontexError(f"{output_dir}: cannot create the output folder ({exc}).") from None
+        raise FrontexError(f"{output_dir}: cannot create the output folder ({exc.strerror}). "
+                           "Choose another -o/--output.") from None
     try:
         rec = build_reconstruction(result)
         rec.write(str(tmp))
         text = json.dumps(result_json(result), indent=2, allow_nan=False)
         (tmp / JSON_NAME).write_text(text + "\n", encoding="utf-8")
+        write_marker(tmp)
         if not output_dir.exists():
             os.replace(tmp, output_dir)
         else:
             for name in sorted(os.listdir(tmp)):
                 os.replace(tmp / name, output_dir / name)
             tmp.rmdir()
+    except OSError as exc:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise FrontexError(f"{output_dir}: writing the calibration failed ({exc.strerror or exc}); "
+                           "nothing was written there. Check the folder's permissions and free space, "
+                           "or choose another -o/--output.") from None
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     return output_dir
+
+
+def calibration_inputs(result: "CalibrationResult") -> dict[str, Path]:
+    """What a calibration read (for the output-folder rule): the correspondences file and photos."""
+    inputs: dict[str, Path] = {"correspondences file": Path(result.correspondences.source)}
+    for photo in result.correspondences.photos:
+        if photo.image_path is not None:
+            inputs[f"photo {photo.name}"] = Path(photo.image_path)
+    return inputs

@@ -320,6 +320,9 @@ def write_aligned_model(result: CheckResult, out_dir: str | Path) -> Path:
         rec.write(str(tmp))
         for f in sorted(tmp.iterdir()):
             os.replace(f, out_dir / f.name)
+        from ..outputs import write_marker
+
+        write_marker(out_dir)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     log.info("aligned COLMAP model (control frame) written to %s", out_dir)

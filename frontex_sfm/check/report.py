@@ -9,8 +9,6 @@ from __future__ import annotations
 import html
 import json
 import math
-import os
-import tempfile
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -89,14 +87,9 @@ def result_to_json(result: "CheckResult") -> dict[str, Any]:
 
 
 def _atomic_write_text(path: Path, text: str) -> None:
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as f:
-            f.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    from ..files import write_atomic  # temporary file, rename; the umask's mode, not 0600
+
+    write_atomic(path, text)
 
 
 def write_report(result: "CheckResult", output_dir: str | Path) -> dict[str, Path]:
@@ -107,6 +100,9 @@ def write_report(result: "CheckResult", output_dir: str | Path) -> dict[str, Pat
     paths = {"json": output_dir / "check.json", "html": output_dir / "report.html"}
     _atomic_write_text(paths["json"], json.dumps(data, indent=2) + "\n")
     _atomic_write_text(paths["html"], render_html(result, data))
+    from ..outputs import write_marker
+
+    write_marker(output_dir)  # frontex's own folder: a rerun may replace these files
     return paths
 
 

@@ -18,23 +18,47 @@ def add_texturing_flags(parser: argparse.ArgumentParser) -> None:
                              "failed photos; with --align-to-control bring the cameras into their frame")
     add_model_flags(parser, CheckOptions, "control-point check options (with --control)", prefix="check")
     parser.add_argument("--name", default="model", help="base name of the written files (default: model)")
+    parser.add_argument("--overwrite", action="store_true",
+                        help="write into an existing output folder that holds files frontex did not write "
+                             "(files of the same names are replaced, others kept); an output that is, "
+                             "holds or sits inside an input is refused even so")
     parser.add_argument("--timings", action="store_true",
                         help="also record the seconds per stage in report.json (they are always in the "
                              "summary; without this flag the same input gives the same bytes in every file)")
 
 
+def validate_flags(args: argparse.Namespace) -> None:
+    """Every option flag valid, before any work (one plain line per bad flag)."""
+    for model in (TextureOptions, ExportOptions, CheckOptions):
+        model_from_flags(args, model)
+
+
+def preflight(args: argparse.Namespace, output_dir: Path, inputs: dict, overwrite: bool | None = None) -> None:
+    """Before any work: every option flag valid (plain messages), and the output folder allowed
+    (:func:`frontex_sfm.outputs.prepare_output`: writable, apart from the ``inputs``, and new,
+    empty, frontex's own or ``--overwrite``)."""
+    from ..outputs import prepare_output
+
+    validate_flags(args)
+    prepare_output(output_dir, {**inputs, "control points": getattr(args, "control", None)},
+                   overwrite=bool(getattr(args, "overwrite", False)) if overwrite is None else overwrite)
+
+
 def scene_arguments(args: argparse.Namespace) -> dict:
-    """The load_scene keywords that come from the shared flags (strict, control, check options)."""
+    """The load_scene keywords that come from the shared flags (strict, photos outside the
+    photos folder, control, check options)."""
     return {"strict": bool(getattr(args, "TextureOptions.strict", None)),
+            "allow_photos_outside": bool(getattr(args, "TextureOptions.allow_photos_outside", None)),
             "control": getattr(args, "control", None),
             "check_options": model_from_flags(args, CheckOptions)}
 
 
 def run_texturing(scene, args: argparse.Namespace, output_dir: Path) -> int:
-    """Texture ``scene`` with the options of ``args``, write the files and print the summary."""
+    """Texture ``scene`` with the options of ``args``, write the files and print the summary.
+    The caller has checked the options and the output folder first (:func:`preflight`)."""
     from ..pipeline import check_output_dir, summary_lines, texture, write_outputs
 
-    check_output_dir(output_dir)  # before the run, not after it
+    check_output_dir(output_dir)  # still writable, before the run, not after it
     if "check" in scene.notes:
         written = scene.notes["check"].write(output_dir / "check")
         log.info("control-point check report: %s", ", ".join(str(p) for p in written.values()))
@@ -42,8 +66,9 @@ def run_texturing(scene, args: argparse.Namespace, output_dir: Path) -> int:
     texture_options = model_from_flags(args, TextureOptions)
     export_options = model_from_flags(args, ExportOptions)
     mesh = texture(scene, texture_options)
+    # overwrite: preflight applied the output rule (the check report may be there by now)
     written = write_outputs(mesh, output_dir, export_options, basename=args.name,
-                            timings=bool(getattr(args, "timings", False)))
+                            timings=bool(getattr(args, "timings", False)), overwrite=True)
     for line in summary_lines(mesh.report):
         log.info(line)
     models = [str(p) for p in written if p.suffix in (".glb", ".wrl", ".obj")]

@@ -25,6 +25,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="write check.json and report.html there")
     parser.add_argument("--write-aligned", metavar="OUT",
                         help="write the COLMAP model transformed into the control frame (binary) there")
+    parser.add_argument("--overwrite", action="store_true",
+                        help="write -o / --write-aligned into existing folders that hold files frontex "
+                             "did not write (files of the same names are replaced)")
     # One flag per CheckOptions field, so the CLI cannot drift from the options model.
     add_model_flags(parser, CheckOptions, "thresholds (see docs/check.md)", skip=_PIPELINE_ONLY)
 
@@ -32,9 +35,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def main(args: argparse.Namespace) -> int:
     from ..check import check
     from ..check.report import format_table
+    from ..outputs import prepare_output
     from ..progress import log
 
-    result = check(args.colmap, args.control, options=model_from_flags(args, CheckOptions),
+    options = model_from_flags(args, CheckOptions)
+    inputs = {"COLMAP model": args.colmap, "control points": args.control}
+    if args.output:
+        prepare_output(args.output, inputs, overwrite=args.overwrite)
+    if args.write_aligned:
+        prepare_output(args.write_aligned, inputs, overwrite=args.overwrite, flag="--write-aligned")
+    result = check(args.colmap, args.control, options=options,
                    output_dir=args.output, write_aligned=args.write_aligned)
     print(format_table(result))
     if args.output:

@@ -21,7 +21,7 @@ from pathlib import Path
 
 from ..errors import FrontexError
 from ..progress import log
-from ._texturing import add_texturing_flags, run_texturing, scene_arguments
+from ._texturing import add_texturing_flags, preflight, run_texturing, scene_arguments, validate_flags
 
 MESH_NAMES = ("meshed-poisson.ply", "meshed-delaunay.ply", "mesh.ply", "meshed-poisson.obj", "mesh.obj")
 
@@ -119,10 +119,13 @@ def main(args: argparse.Namespace) -> int:
     from ..pipeline import load_scene
 
     ws = Path(args.workspace)
+    validate_flags(args)
     found = find_layout(ws, args.layout, args.sparse, args.images, args.mesh)
     log.info("COLMAP workspace %s (%s layout): model %s, photos %s, mesh %s",
              ws, found.layout, found.sparse, found.images, found.mesh)
+    output = Path(args.output) if args.output else ws / "frontex"
+    preflight(args, output, {"workspace": ws, "COLMAP model": found.sparse, "photos folder": found.images,
+                             "mesh": found.mesh})
     scene = load_scene(mesh=found.mesh, colmap=found.sparse, images=found.images,
                        **scene_arguments(args))
-    output = Path(args.output) if args.output else ws / "frontex"
     return run_texturing(scene, args, output)

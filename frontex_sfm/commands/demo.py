@@ -9,11 +9,10 @@ from __future__ import annotations
 
 import argparse
 import shutil
-import tempfile
 from pathlib import Path
 
 from ..progress import log
-from ._texturing import add_texturing_flags, run_texturing
+from ._texturing import add_texturing_flags, preflight, run_texturing, validate_flags
 
 MARKER = ".frontex-demo-v1"
 
@@ -27,6 +26,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def ensure_demo_workspace(folder: Path, regenerate: bool = False) -> Path:
     """Write the sample COLMAP workspace into ``folder`` unless it is already there."""
+    from ..files import make_temp_dir
+    from ..outputs import write_marker
     from ..synthetic import demo_scene, write_colmap_workspace
 
     if (folder / MARKER).is_file() and not regenerate:
@@ -34,10 +35,11 @@ def ensure_demo_workspace(folder: Path, regenerate: bool = False) -> Path:
         return folder
     log.info("rendering the sample scene's photos into %s ...", folder)
     folder.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(dir=folder.parent, prefix=f".{folder.name}."))
+    tmp = make_temp_dir(folder.parent, f".{folder.name}.")  # the umask's mode, not mkdtemp's 0700
     try:
         write_colmap_workspace(demo_scene(), tmp)
         (tmp / MARKER).write_text("frontex demo sample workspace\n")
+        write_marker(tmp)
         if folder.exists():
             shutil.rmtree(folder)
         tmp.rename(folder)
@@ -48,9 +50,16 @@ def ensure_demo_workspace(folder: Path, regenerate: bool = False) -> Path:
 
 
 def main(args: argparse.Namespace) -> int:
-    from ..pipeline import check_output_dir, load_scene
+    from ..outputs import MARKER_NAME, prepare_output
+    from ..pipeline import load_scene
 
-    out = check_output_dir(Path(args.output))
+    validate_flags(args)
+    out = Path(args.output)
+    # the sample workspace is replaced as a whole when (re)rendered: only one frontex wrote
+    prepare_output(out / "workspace", overwrite=args.overwrite, marker_names=(MARKER, MARKER_NAME))
+    # a demo folder of an older frontex (no markers yet) is still the demo's own
+    preflight(args, out / "textured", {"workspace": out / "workspace"},
+              overwrite=args.overwrite or (out / "workspace" / MARKER).is_file())
     ws = ensure_demo_workspace(out / "workspace", args.regenerate)
     scene = load_scene(mesh=ws / "meshed-poisson.ply", colmap=ws / "sparse" / "0", images=ws / "images")
     result_dir = out / "textured"

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from ._texturing import add_texturing_flags, run_texturing, scene_arguments
+from ._texturing import add_texturing_flags, preflight, run_texturing, scene_arguments
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -22,6 +22,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def main(args: argparse.Namespace) -> int:
     from ..pipeline import load_scene
 
+    preflight(args, Path(args.output), {"mesh": args.mesh, "photos folder": args.images,
+                                        "COLMAP model": args.colmap, "calibrate output": args.cameras})
     scene = load_scene(mesh=args.mesh, colmap=args.colmap, cameras=args.cameras, images=args.images,
                        **scene_arguments(args))
     return run_texturing(scene, args, Path(args.output))

@@ -142,6 +142,9 @@ class TextureOptions(_Options):
     depth_tolerance: PositiveFloat = Field(
         0.01, description="a point is hidden when something is nearer than (1 - this) x its depth")
     strict: bool = Field(False, description="fail on a missing or unreadable photo instead of skipping it")
+    allow_photos_outside: bool = Field(
+        False, description="read photos whose COLMAP image name (../x.jpg, an absolute path) or a symlink "
+                           "in the photos folder leads outside that folder; off: such photos are refused")
     threads: Union[PositiveInt, None] = Field(
         None, description="worker threads for the stages that work per photo or per page; None: all "
                           "cores. The output is the same, byte for byte, for every value")

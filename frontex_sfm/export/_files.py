@@ -2,11 +2,10 @@
 
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 from typing import Iterable
 
+from .. import files as _files
 from ..errors import FrontexError
 
 
@@ -20,21 +19,8 @@ def write_atomic(path: Path, chunks: bytes | Iterable[bytes]) -> Path:
     folder = path.parent if str(path.parent) else Path(".")
     if not folder.is_dir():
         raise FrontexError(f"{path}: the output folder {folder} does not exist. Create it first.")
-    if isinstance(chunks, (bytes, bytearray, memoryview)):
-        chunks = (chunks,)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            for chunk in chunks:
-                fh.write(chunk)
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
-    return path
+    # the umask's mode, not mkstemp's 0600: outputs are readable as plain new files are
+    return _files.write_atomic(path, chunks)
 
 
 def page_image_path(model_path: Path, page: int, extension: str) -> Path:

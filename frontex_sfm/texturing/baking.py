@@ -19,13 +19,13 @@ Texel conventions: see atlas.py (texel (i, j) centre at (i + 0.5, j + 0.5), y do
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import cv2
 import numpy as np
 
 from .atlas import Atlas
 from ..cameras.view import View, cam_to_img, world_to_cam
+from .. import photos
 from ..errors import FrontexError
 from ..progress import log
 from .sampling import barycentric, build_pyramid, sample_trilinear
@@ -202,18 +202,9 @@ def texel_to_photo(view: View, A: np.ndarray, b: np.ndarray, face: np.ndarray, p
 
 
 def read_photo(view: View) -> np.ndarray:
-    """The photo as (H, W, 3) uint8 RGB, raw pixel order (EXIF orientation ignored, as COLMAP does)."""
-    path = view.image_path
-    if path is None or not Path(path).is_file():
-        raise FrontexError(f"photo {view.name}: file {path} not found.")
-    image = cv2.imread(str(path), cv2.IMREAD_COLOR | cv2.IMREAD_IGNORE_ORIENTATION)
-    if image is None:
-        raise FrontexError(f"photo {view.name}: {path} could not be read as an image.")
-    if image.shape[1] != view.width or image.shape[0] != view.height:
-        raise FrontexError(f"photo {view.name}: {path} is {image.shape[1]}x{image.shape[0]} pixels but its camera "
-                           f"says {view.width}x{view.height}. Use the photos the cameras were computed from "
-                           "(for COLMAP's undistorted workspace: dense/0/images).")
-    return cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
+    """The photo as (H, W, 3) uint8 RGB, raw pixel order (EXIF orientation ignored, as COLMAP does);
+    a truncated or damaged file raises (:mod:`frontex_sfm.photos`)."""
+    return photos.read_photo(view)
 
 
 def fill_empty(page: np.ndarray, painted: np.ndarray) -> np.ndarray:

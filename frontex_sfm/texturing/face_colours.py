@@ -15,16 +15,15 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import cv2
 import numpy as np
 
+from .. import photos
 from ..cameras.view import View
 from ..progress import log
 from .sampling import build_pyramid, sample_trilinear
 from .view_selection import ViewCandidates
 from .visibility import DepthMap, points_visible
 
-_REDUCED = {2: cv2.IMREAD_REDUCED_COLOR_2, 4: cv2.IMREAD_REDUCED_COLOR_4, 8: cv2.IMREAD_REDUCED_COLOR_8}
 
 
 @dataclass
@@ -81,19 +80,7 @@ def reduction_factor(view: View, max_side: int) -> int:
 
 def read_reduced(view: View, factor: int) -> np.ndarray | None:
     """The photo at 1/factor of its size, (h, w, 3) uint8 RGB, or None if it cannot be read."""
-    path = view.image_path
-    if path is None:
-        return None
-    flags = (_REDUCED[factor] if factor > 1 else cv2.IMREAD_COLOR) | cv2.IMREAD_IGNORE_ORIENTATION
-    image = cv2.imread(str(path), flags)
-    if image is None:
-        return None
-    expect = (-(-view.height // factor), -(-view.width // factor))
-    if image.shape[:2] != expect:
-        if factor == 1 or abs(image.shape[0] * factor - view.height) > factor \
-                or abs(image.shape[1] * factor - view.width) > factor:
-            return None  # wrong size: baking reports it
-    return cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
+    return photos.read_reduced(view, factor)
 
 
 def sample_points(vertices: np.ndarray, faces: np.ndarray, candidates: ViewCandidates, areas: np.ndarray,

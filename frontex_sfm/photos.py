@@ -1,0 +1,227 @@
+"""Reading photos: where they may come from, the check before the run, the decode.
+
+* **Where.** A COLMAP image name is a path relative to the photos folder (``--images``). Names
+  such as ``../../elsewhere/x.jpg``, absolute names, and symlinks inside the folder that point
+  out of it would read files the user did not name; they are refused
+  (:func:`check_photo_paths`) unless ``allow_outside`` (``--allow-photos-outside``).
+* **Before the run** (:func:`photo_problem`): the header (size against the camera's), and for
+  JPEG and PNG that the file is complete: a JPEG is decoded at 1/8 scale by libjpeg's DCT
+  scaling (every entropy-coded byte is still read, so a truncated file shows, at a few percent
+  of a full decode's cost); a PNG's chunks and CRCs are verified without inflating them. A
+  truncated photo is thus skipped like a missing one, before view selection can choose it.
+* **The decode** (:func:`read_photo`, :func:`read_reduced`): JPEG through Pillow with its strict
+  load (a truncated or damaged file raises instead of being filled with grey, which is what
+  OpenCV does, saying so only on stderr); its pixels are libjpeg's, bit-identical to OpenCV's
+  ``imread`` (reduced reads: to ``IMREAD_REDUCED_COLOR_k``). Other formats through OpenCV.
+  EXIF orientation is ignored everywhere, as COLMAP does.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+
+from .cameras.view import View
+from .errors import FrontexError
+
+JPEG_SUFFIXES = (".jpg", ".jpeg", ".jpe", ".jfif")
+
+def _pil_errors() -> tuple:
+    from PIL import Image
+
+    # DecompressionBombError: a header claiming more pixels than Pillow's limit (a hostile file)
+    return (OSError, ValueError, SyntaxError, EOFError, Image.DecompressionBombError)
+
+
+class PhotoError(FrontexError):
+    """A photo that cannot be used (missing, unreadable, truncated, wrong size)."""
+
+
+# ----------------------------------------------------------------------------------------------
+# Where photos may come from
+
+
+def photo_path_problem(view: View, folder: Path) -> str | None:
+    """Why the view's photo lies outside ``folder`` (after '..' and symlinks), or None."""
+    if view.image_path is None:
+        return None
+    root = Path(os.path.realpath(folder))
+    real = Path(os.path.realpath(view.image_path))
+    if real == root or root not in real.parents:
+        how = "a symlink in it leads to" if _inside_lexically(Path(view.image_path), folder) else "it names"
+        return f"{how} {real}"
+    return None
+
+
+def _inside_lexically(path: Path, folder: Path) -> bool:
+    a, b = os.path.normpath(os.path.abspath(path)), os.path.normpath(os.path.abspath(folder))
+    return a.startswith(b.rstrip(os.sep) + os.sep)
+
+
+def check_photo_paths(views: list[View], folder: str | Path, allow_outside: bool = False,
+                      source: str = "the COLMAP model") -> None:
+    """Refuse views whose photo leaves ``folder`` (see the module docstring).
+
+    Raises:
+        PhotoError: naming the image names, where they lead and the folder, unless allow_outside.
+    """
+    if allow_outside:
+        return
+    folder = Path(folder)
+    bad = [(v.name, p) for v in views if (p := photo_path_problem(v, folder)) is not None]
+    if bad:
+        shown = "; ".join(f"'{name}': {where}" for name, where in bad[:3]) + (" ..." if len(bad) > 3 else "")
+        raise PhotoError(
+            f"{len(bad)} photo name(s) of {source} lead outside the photos folder {folder} ({shown}). "
+            "frontex reads photos only inside the folder you name. Fix the image names, move the "
+            "photos into the folder, or give --allow-photos-outside (YAML: texture.allow_photos_outside: "
+            "true) if reading them there is intended.")
+
+
+# ----------------------------------------------------------------------------------------------
+# The check before the run
+
+
+def _is_jpeg(path: Path, head: bytes) -> bool:
+    return head[:3] == b"\xff\xd8\xff" or (not head and path.suffix.lower() in JPEG_SUFFIXES)
+
+
+def _completeness(path: Path, image) -> str | None:
+    """A truncated or damaged JPEG or PNG, found cheaply (module docstring), else None."""
+    fmt = image.format
+    try:
+        if fmt == "JPEG":
+            image.draft(image.mode, (max(1, image.size[0] // 8), max(1, image.size[1] // 8)))
+            image.load()
+        elif fmt == "PNG":
+            image.verify()
+    except _pil_errors() as exc:
+        return f"{path} is truncated or damaged ({exc})"
+    return None
+
+
+def photo_problem(view: View) -> str | None:
+    """Why a view's photo cannot be used (missing, unreadable, truncated, wrong size), or None.
+
+    Reads the header, and for JPEG and PNG checks that the file is complete (module
+    docstring); formats Pillow does not know are decoded with OpenCV instead. The size is the
+    stored one (EXIF orientation ignored, as COLMAP and :func:`read_photo` do).
+    """
+    path = view.image_path
+    if path is None:
+        return "no photo file is known for it"
+    path = Path(path)
+    if not path.is_file():
+        return f"{path} not found" if not path.exists() else f"{path} is not a file"
+    try:
+        from PIL import Image, UnidentifiedImageError
+
+        with Image.open(path) as image:
+            width, height = image.size
+            incomplete = _completeness(path, image)
+    except (UnidentifiedImageError, *_pil_errors()):
+        import cv2
+
+        image = cv2.imread(str(path), cv2.IMREAD_COLOR | cv2.IMREAD_IGNORE_ORIENTATION)
+        if image is None:
+            return f"{path} could not be read as an image"
+        height, width = image.shape[:2]
+        incomplete = None
+    if (width, height) != (view.width, view.height):
+        return (f"{path} is {width}x{height} pixels but its camera says {view.width}x{view.height} "
+                "(use the photos the cameras were computed from; for COLMAP's undistorted "
+                "workspace: dense/0/images)")
+    return incomplete
+
+
+# ----------------------------------------------------------------------------------------------
+# The decode
+
+
+def decode(path: str | Path, factor: int = 1) -> np.ndarray:
+    """The image at ``path`` as (H, W, 3) uint8 RGB, at 1/``factor`` (1, 2, 4 or 8) of its size
+    (``ceil(size / factor)``), raw pixel order.
+
+    Raises:
+        PhotoError: missing, unreadable, truncated or damaged.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise PhotoError(f"{path} not found.")
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(3)
+    except OSError as exc:
+        raise PhotoError(f"{path} could not be read ({exc.strerror}).") from None
+    if _is_jpeg(path, head):
+        return _decode_jpeg(path, factor)
+    return _decode_opencv(path, factor)
+
+
+def _decode_jpeg(path: Path, factor: int) -> np.ndarray:
+    from PIL import Image
+
+    try:
+        with Image.open(path) as image:
+            if image.mode not in ("RGB", "L"):  # CMYK, ...: OpenCV's conversion, as before
+                image.load()  # strict: raises on a truncated file
+                return _decode_opencv(path, factor)
+            if factor > 1:  # libjpeg's DCT scaling, as OpenCV's IMREAD_REDUCED_COLOR_k
+                image.draft(image.mode, (image.size[0] // factor, image.size[1] // factor))
+            image.load()
+            rgb = np.asarray(image.convert("RGB"))
+    except _pil_errors() as exc:
+        raise PhotoError(f"{path} is truncated or damaged ({exc}).") from None
+    return np.ascontiguousarray(rgb)
+
+
+_CV_REDUCED = {1: 0, 2: "IMREAD_REDUCED_COLOR_2", 4: "IMREAD_REDUCED_COLOR_4", 8: "IMREAD_REDUCED_COLOR_8"}
+
+
+def _decode_opencv(path: Path, factor: int) -> np.ndarray:
+    import cv2
+
+    flags = (getattr(cv2, _CV_REDUCED[factor]) if factor > 1 else cv2.IMREAD_COLOR) | cv2.IMREAD_IGNORE_ORIENTATION
+    image = cv2.imread(str(path), flags)
+    if image is None:
+        raise PhotoError(f"{path} could not be read as an image.")
+    return cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
+
+
+def read_photo(view: View) -> np.ndarray:
+    """The view's photo as (H, W, 3) uint8 RGB, checked against the camera's size.
+
+    Raises:
+        PhotoError: naming the photo: missing, unreadable, truncated or damaged, wrong size.
+    """
+    path = view.image_path
+    if path is None or not Path(path).is_file():
+        raise PhotoError(f"photo {view.name}: file {path} not found.")
+    try:
+        image = decode(path)
+    except PhotoError as exc:
+        raise PhotoError(f"photo {view.name}: {exc}") from None
+    if image.shape[1] != view.width or image.shape[0] != view.height:
+        raise PhotoError(f"photo {view.name}: {path} is {image.shape[1]}x{image.shape[0]} pixels but its camera "
+                         f"says {view.width}x{view.height}. Use the photos the cameras were computed from "
+                         "(for COLMAP's undistorted workspace: dense/0/images).")
+    return image
+
+
+def read_reduced(view: View, factor: int) -> np.ndarray | None:
+    """The photo at 1/factor of its size, (h, w, 3) uint8 RGB, or None if it cannot be read
+    (or has the wrong size): the caller skips it, and baking then reports it."""
+    if view.image_path is None:
+        return None
+    try:
+        image = decode(view.image_path, factor)
+    except PhotoError:
+        return None
+    expect = (-(-view.height // factor), -(-view.width // factor))
+    if image.shape[:2] != expect:
+        if factor == 1 or abs(image.shape[0] * factor - view.height) > factor \
+                or abs(image.shape[1] * factor - view.width) > factor:
+            return None
+    return image
