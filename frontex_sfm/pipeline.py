@@ -14,7 +14,7 @@ import numpy as np
 
 from .config.options import TextureOptions
 from .errors import FrontexError
-from .mesh.clean import check_mesh, face_areas_normals
+from .mesh.clean import check_mesh, face_areas_normals, require_faces
 from .outputs import check_output_dir, write_json_atomic, write_outputs
 from .progress import StageTimer, log
 from .scene import Scene, load_scene
@@ -53,6 +53,7 @@ def texture(scene: Scene, options: TextureOptions | None = None, **overrides) ->
     vertices = np.asarray(scene.vertices, dtype=np.float64)
     with timer.stage("mesh check"):
         mesh_check = check_mesh(vertices, scene.faces, str(scene.mesh_path or "mesh"))
+        require_faces(mesh_check, str(scene.mesh_path or "the mesh"))
         finite = np.isfinite(vertices).all(axis=1)
         if not finite.all() and finite.any():
             # Only faces without them are textured, but whole-array steps (the ray caster's

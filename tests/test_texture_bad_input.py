@@ -199,7 +199,7 @@ def test_camera_sources_that_are_not_models(pinhole_ws, tmp_path, cli):
         (broken / name).write_bytes(b"\x07" * 5)
     code, err = cli("texture", "--colmap", broken, "--images", ws / "images", "--mesh",
                     ws / "meshed-poisson.ply", "-o", tmp_path / "out")
-    user_error(code, err, "texture", str(broken), "could not be read")
+    user_error(code, err, "texture", str(broken), "is not a valid COLMAP")
     # a COLMAP model given as --cameras: no calibrate record of where its photos are
     code, err = cli("texture", "--cameras", ws / "sparse" / "0", "--mesh", ws / "meshed-poisson.ply",
                     "-o", tmp_path / "out")

@@ -19,6 +19,7 @@ from pydantic import BaseModel, ValidationError
 
 from ..config.yaml_lines import LineMap, LineSeq, error_line, load_with_lines
 from ..errors import FrontexError
+from ..limits import MAX_JOB_FILE_BYTES, read_text_file
 from ..outputs import overlap_problem
 from ..config.describe import describe_field, field_at, format_path, format_value
 from .jobs import INPUT_FIELDS, Job
@@ -45,14 +46,11 @@ class LoadedJob:
 
 def read_yaml(path: Path):
     """Parse ``path``; syntax errors become FrontexError with the line."""
+    if not path.exists():
+        raise FrontexError(f"{path}: no such file.")
+    text = read_text_file(path, MAX_JOB_FILE_BYTES, "job file")
     try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise FrontexError(f"{path}: no such file.") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise FrontexError(f"{path}: cannot be read ({exc}).") from None
-    try:
-        return load_with_lines(text)
+        return load_with_lines(text, source=path)
     except yaml.YAMLError as exc:
         line = f", line {error_line(exc)}" if error_line(exc) is not None else ""
         problem = getattr(exc, "problem", None) or str(exc)

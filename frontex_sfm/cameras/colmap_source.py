@@ -8,6 +8,7 @@ import pycolmap
 
 from ..errors import InputFileError
 from ..progress import log
+from .colmap_files import FIX, check_binary_model, check_text_model
 from .view import View
 
 
@@ -24,11 +25,18 @@ def read_reconstruction(sparse_dir: str | Path) -> pycolmap.Reconstruction:
         raise InputFileError(sparse_dir, "holds no COLMAP model (no cameras.bin/images.bin or "
                              "cameras.txt/images.txt).",
                              "Point to the model folder itself, e.g. WORKSPACE/sparse/0.")
+    # pycolmap trusts the files (an empty points3D.bin hangs it): check them first
+    if has_bin:
+        check_binary_model(sparse_dir)
+    else:
+        check_text_model(sparse_dir)
     try:
         return pycolmap.Reconstruction(str(sparse_dir))
-    except Exception as exc:  # pycolmap raises plain RuntimeError/ValueError on corrupt files
-        raise InputFileError(sparse_dir, f"COLMAP model could not be read ({exc}).",
-                             "Check that it was written by COLMAP and is complete.") from None
+    except Exception as exc:  # pycolmap raises plain RuntimeError/ValueError with C++ text
+        log.debug("pycolmap could not read %s: %s", sparse_dir, exc)
+        kind = "binary (.bin)" if has_bin else "text (.txt)"
+        raise InputFileError(sparse_dir, f"the COLMAP model's {kind} files are inconsistent and pycolmap "
+                             "cannot read them (run with -v for its message).", FIX) from None
 
 
 def views_from_reconstruction(rec: pycolmap.Reconstruction, images_dir: str | Path | None = None) -> list[View]:

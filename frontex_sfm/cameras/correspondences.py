@@ -18,6 +18,7 @@ row per observation. Pixels follow COLMAP's convention (the top-left pixel's cen
 from __future__ import annotations
 
 import csv
+import io
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -26,6 +27,7 @@ import yaml
 
 from ..config.yaml_lines import DuplicateKeyError, LineMap, LineSeq, load_with_lines
 from ..errors import InputFileError
+from ..limits import MAX_CORRESPONDENCES_CSV_BYTES, MAX_CORRESPONDENCES_YAML_BYTES, read_text_file
 
 CSV_HEADER = ("photo", "point_id", "X", "Y", "Z", "u", "v")
 CSV_SIZE_COLUMNS = ("width", "height")
@@ -122,12 +124,9 @@ def photo_size(photo: PhotoObservations) -> tuple[int, int]:
 # --------------------------------------------------------------------------------------- YAML
 
 def _load_yaml(path: Path) -> Correspondences:
+    text = read_text_file(path, MAX_CORRESPONDENCES_YAML_BYTES, "correspondences YAML file")
     try:
-        text = path.read_text(encoding="utf-8-sig")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputFileError(path, f"could not be read ({exc}).") from None
-    try:
-        doc = load_with_lines(text)
+        doc = load_with_lines(text, source=path)
     except DuplicateKeyError as dup:
         raise InputFileError(path, f"key {dup.key!r} appears twice (first on line {dup.first_line}).",
                              "Each point id may be defined once, and once per photo.",
@@ -170,6 +169,25 @@ def _numbers(value, count: int) -> np.ndarray | None:
     return arr if np.all(np.isfinite(arr)) else None
 
 
+def _shown(value) -> str:
+    text = repr(value)
+    return text if len(text) <= 80 else text[:77] + "..."
+
+
+def _text_number_hint(value) -> str:
+    """Why a number-looking value is text: YAML 1.1 (PyYAML) reads 8e0 or 1e-3 as strings."""
+    items = value if isinstance(value, list) else [value]
+    for item in items:
+        if isinstance(item, str):
+            try:
+                float(item)
+            except ValueError:
+                continue
+            return (f" YAML reads {item!r} as text, not a number (YAML 1.1 takes an exponent only "
+                    f"after a decimal point and with a sign: 8.0e+0); write {float(item)!r} instead.")
+    return ""
+
+
 def _yaml_points(path: Path, node, line: int) -> dict[str, np.ndarray]:
     if not isinstance(node, LineMap) or not node:
         raise InputFileError(path, "'points' must map each control point id to [X, Y, Z].",
@@ -181,7 +199,7 @@ def _yaml_points(path: Path, node, line: int) -> dict[str, np.ndarray]:
         xyz = _numbers(value, 3)
         if xyz is None:
             raise InputFileError(path, f"control point {pid!r} must have three numbers [X, Y, Z], "
-                                 f"got {value!r}.", line=node.lines[pid])
+                                 f"got {_shown(value)}.{_text_number_hint(value)}", line=node.lines[pid])
         points[pid] = xyz
     return points
 
@@ -213,7 +231,7 @@ def _yaml_photo(path: Path, folder: Path, node, line: int, points: dict) -> Phot
         uv = _numbers(value, 2)
         if uv is None:
             raise InputFileError(path, f"point {pid!r} of photo {name!r} must be [u, v] pixels, "
-                                 f"got {value!r}.", line=obs_node.lines[pid])
+                                 f"got {_shown(value)}.{_text_number_hint(value)}", line=obs_node.lines[pid])
         observations[pid] = uv
     unknown = [pid for pid in observations if pid not in points]
     if unknown:
@@ -252,10 +270,10 @@ def _check_unique_photos(path: Path, photos: list[PhotoObservations]) -> None:
 # ---------------------------------------------------------------------------------------- CSV
 
 def _load_csv(path: Path) -> Correspondences:
+    text = read_text_file(path, MAX_CORRESPONDENCES_CSV_BYTES, "correspondences CSV file")
     try:
-        with open(path, newline="", encoding="utf-8-sig") as handle:
-            rows = list(csv.reader(handle))
-    except (OSError, UnicodeDecodeError, csv.Error) as exc:
+        rows = list(csv.reader(io.StringIO(text, newline="")))
+    except csv.Error as exc:
         raise InputFileError(path, f"could not be read as CSV ({exc}).") from None
     expected = ",".join(CSV_HEADER)
     if not rows:

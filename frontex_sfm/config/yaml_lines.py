@@ -4,11 +4,18 @@ Mappings load as :class:`LineMap` (``.line`` of the mapping, ``.lines[key]`` of 
 sequences as :class:`LineSeq` (``.line``, ``.lines[i]``), all 1-based. Keys are kept as written
 (YAML 1.1 would turn the point id ``010`` into 8; an id is a name, not a number), and a key that
 appears twice in one mapping is an error (PyYAML would silently keep the last).
+
+Bounded work: nesting deeper than :data:`~frontex_sfm.limits.MAX_YAML_DEPTH` and aliases
+(``*name``) that would expand to more than :data:`~frontex_sfm.limits.MAX_YAML_ALIAS_NODES`
+nodes (a "billion laughs" file) are refused with :class:`YAMLLimitError` before anything is
+built, instead of a RecursionError or gigabytes of memory.
 """
 
 from __future__ import annotations
 
 import yaml
+
+from ..limits import MAX_YAML_ALIAS_NODES, MAX_YAML_DEPTH
 
 
 class LineMap(dict):
@@ -33,8 +40,78 @@ class DuplicateKeyError(yaml.MarkedYAMLError):
         self.key, self.first_line, self.line = key, first_line, mark.line + 1
 
 
+class YAMLLimitError(Exception):
+    """A YAML text beyond a limit of :mod:`frontex_sfm.limits`; ``line`` is 1-based."""
+
+    def __init__(self, problem: str, line: int | None):
+        super().__init__(problem)
+        self.problem, self.line = problem, line
+
+
 class LineLoader(yaml.SafeLoader):
-    """SafeLoader building LineMap / LineSeq."""
+    """SafeLoader building LineMap / LineSeq, with the limits of the module docstring."""
+
+    _depth = 0
+    _first_alias = None
+
+    def compose_node(self, parent, index):
+        if self.check_event(yaml.AliasEvent) and self._first_alias is None:
+            self._first_alias = self.peek_event().start_mark
+        self._depth += 1
+        try:
+            if self._depth > MAX_YAML_DEPTH:
+                mark = self.peek_event().start_mark
+                raise YAMLLimitError(f"lists and mappings nest deeper than {MAX_YAML_DEPTH} levels (the limit)",
+                                     mark.line + 1)
+            return super().compose_node(parent, index)
+        finally:
+            self._depth -= 1
+
+    def get_single_node(self):
+        node = super().get_single_node()
+        if node is not None and self._first_alias is not None:
+            extra = _expanded_size(node) - _distinct_nodes(node)
+            if extra > MAX_YAML_ALIAS_NODES:
+                raise YAMLLimitError(f"its aliases (*name) expand to {extra} more nodes, more than the "
+                                     f"limit of {MAX_YAML_ALIAS_NODES}", self._first_alias.line + 1)
+        return node
+
+
+def _children(node) -> list:
+    if isinstance(node, yaml.SequenceNode):
+        return node.value
+    if isinstance(node, yaml.MappingNode):
+        return [n for pair in node.value for n in pair]
+    return []
+
+
+def _expanded_size(root) -> int:
+    """Nodes of the tree with every alias expanded, counted without expanding (memoised on the
+    node graph, which has no cycles once composed: PyYAML refuses recursive aliases)."""
+    size: dict[int, int] = {}
+    stack = [(root, False)]
+    while stack:
+        node, done = stack.pop()
+        if id(node) in size:
+            continue
+        kids = _children(node)
+        if done or not kids:
+            size[id(node)] = 1 + sum(size[id(k)] for k in kids)
+        else:
+            stack.append((node, True))
+            stack.extend((k, False) for k in kids if id(k) not in size)
+    return size[id(root)]
+
+
+def _distinct_nodes(root) -> int:
+    seen: set[int] = set()
+    stack = [root]
+    while stack:
+        node = stack.pop()
+        if id(node) not in seen:
+            seen.add(id(node))
+            stack.extend(_children(node))
+    return len(seen)
 
 
 def _construct_map(loader: LineLoader, node: yaml.MappingNode) -> LineMap:
@@ -62,9 +139,21 @@ LineLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _cons
 LineLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_SEQUENCE_TAG, _construct_seq)
 
 
-def load_with_lines(text: str):
-    """Parse YAML text into LineMap / LineSeq / scalars; raises yaml.YAMLError (with marks)."""
-    return yaml.load(text, Loader=LineLoader)  # noqa: S506 - LineLoader is a SafeLoader
+def load_with_lines(text: str, source=None):
+    """Parse YAML text into LineMap / LineSeq / scalars; raises yaml.YAMLError (with marks).
+
+    A text beyond the limits (module docstring) raises :class:`YAMLLimitError`, or, with
+    ``source`` (the file, for the message), :class:`~frontex_sfm.errors.InputFileError`.
+    """
+    try:
+        return yaml.load(text, Loader=LineLoader)  # noqa: S506 - LineLoader is a SafeLoader
+    except YAMLLimitError as exc:
+        if source is None:
+            raise
+        from ..errors import InputFileError
+
+        raise InputFileError(source, f"{exc.problem}; no real file needs that.",
+                             "Write the values out, without deep nesting or aliases.", line=exc.line) from None
 
 
 def error_line(exc: yaml.YAMLError) -> int | None:

@@ -40,6 +40,19 @@ class MeshCheck:
         }
 
 
+def require_faces(check: "MeshCheck", source: str) -> None:
+    """Stop when no face of the mesh can be textured (all of zero area, NaN or duplicates)."""
+    if check.keep.any():
+        return
+    from ..errors import FrontexError
+
+    s = check.summary()
+    raise FrontexError(f"{source}: none of its {s['faces_in']} faces can be textured ({s['degenerate_faces']} of "
+                       f"zero area, {s['nan_faces']} with NaN vertices, {s['duplicate_faces']} duplicates). "
+                       "Check that the mesh was exported with its vertex positions (not collapsed to a point "
+                       "or a line) and in the right units.")
+
+
 def face_areas_normals(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Area (F,) in squared scene units and unit normal (F, 3) of each face (CCW -> outward)."""
     v = vertices[faces]

@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputFileError
+from ..limits import MAX_MESH_FACES
 from .wrl import read_wrl
 
 TRIMESH_SUFFIXES = (".ply", ".off", ".stl", ".glb", ".gltf")
@@ -56,6 +57,7 @@ def load_mesh(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
     if not path.is_file():
         raise InputFileError(path, "does not exist." if not path.exists() else "is not a file.",
                              "Check the mesh path.")
+    _check_header(path, suffix)
     if suffix == ".wrl":
         wrl = read_wrl(path)
         vertices, faces = wrl.vertices, wrl.faces
@@ -64,6 +66,32 @@ def load_mesh(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
     else:
         vertices, faces = _read_trimesh(path, suffix)
     return _checked(path, vertices, faces)
+
+
+#: What the first bytes of a file of each format are (after leading whitespace for text formats).
+_MAGIC = {".ply": (b"ply",), ".off": (b"OFF", b"COFF", b"NOFF", b"STOFF", b"4OFF", b"nOFF"), ".glb": (b"glTF",)}
+
+
+def _check_header(path: Path, suffix: str) -> None:
+    """Refuse a file that is not of the format its suffix says, before a reader guesses at it."""
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(84)
+        size = path.stat().st_size
+    except OSError as exc:
+        raise InputFileError(path, f"cannot be read ({exc.strerror}).") from None
+    if size == 0:
+        raise InputFileError(path, "is empty.", "Give a triangle mesh file.")
+    if suffix in _MAGIC and not head.lstrip().startswith(_MAGIC[suffix]):
+        raise InputFileError(path, f"is not a {suffix[1:].upper()} file (it does not start with "
+                             f"{_MAGIC[suffix][0].decode()!r}).", "Check the file and its suffix.")
+    if suffix == ".stl":
+        binary = size >= 84 and size == 84 + 50 * int.from_bytes(head[80:84], "little")
+        if not binary and not head.lstrip().lower().startswith(b"solid"):
+            count = int.from_bytes(head[80:84], "little") if size >= 84 else 0
+            raise InputFileError(path, f"is neither a binary STL (its {size} bytes are not 84 + 50 x the "
+                                 f"{count} triangles its header gives) nor an ASCII STL (which starts "
+                                 "with 'solid').", "Check that the file is complete and is an STL file.")
 
 
 def _checked(path: Path, vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -93,7 +121,9 @@ def _read_trimesh(path: Path, suffix: str) -> tuple[np.ndarray, np.ndarray]:
             else:
                 geometry = trimesh.load(path, process=False, force="mesh")
     except Exception as exc:  # trimesh raises many kinds for a malformed file
-        raise InputFileError(path, f"could not be read as a mesh ({type(exc).__name__}: {exc}).",
+        # an ImportError is trimesh trying an optional module on bytes it does not understand
+        why = "its content was not understood" if isinstance(exc, ImportError) else f"{type(exc).__name__}: {exc}"
+        raise InputFileError(path, f"could not be read as a mesh ({why}).",
                              "Check that the file is complete and of the format its suffix says.") from None
     if isinstance(geometry, list):
         geometry = trimesh.util.concatenate(geometry) if geometry else None
@@ -162,9 +192,17 @@ def _read_obj(path: Path) -> tuple[np.ndarray, np.ndarray]:
     ends = np.flatnonzero(index == 0)
     starts = np.concatenate([[0], ends[:-1] + 1])
     lengths = ends - starts
+    if len(ends) > len(f_rows):  # more 0s than the one ending each face: a corner index 0
+        raise InputFileError(path, "has a face with the vertex index 0; OBJ vertex indices start at 1 "
+                             "(or are negative, counting back from the last vertex).",
+                             "Add 1 to the indices of that 'f' line (of every line, if the file counts from 0).",
+                             line=_first_bad_obj_line(data, b"f", 3))
     if (lengths < 3).any():
         raise InputFileError(path, "has a face with fewer than 3 corners.", "Remove or fix that 'f' line.",
                              line=_first_bad_obj_line(data, b"f", 3))
+    if int((lengths - 2).sum()) > MAX_MESH_FACES:
+        raise InputFileError(path, f"holds more than {MAX_MESH_FACES} triangles (the limit).",
+                             "Simplify the mesh or split it into parts.")
     ntri = lengths - 2
     poly = np.repeat(np.arange(len(starts)), ntri)
     k = np.arange(int(ntri.sum())) - np.repeat(np.cumsum(ntri) - ntri, ntri)

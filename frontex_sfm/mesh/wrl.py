@@ -17,6 +17,13 @@ polygons (VRML's default ``convex TRUE``); a non-convex polygon may get folded t
 warning says when a set declares ``convex FALSE``). Polygons with fewer than 3 corners are
 dropped with a warning. ``ccw FALSE`` sets are flipped so all faces are counter-clockwise.
 
+Bounded work: nodes nest at most :data:`~frontex_sfm.limits.MAX_WRL_DEPTH` levels deep; a node
+reached again through ``USE`` is walked once (its face sets are read once anyway), so a chain of
+``DEF Li Group { children [ USE Li-1 USE Li-1 ] }`` costs its length, not 2^length; the text
+(after gunzip) is at most :data:`~frontex_sfm.limits.MAX_WRL_BYTES` and the triangles at most
+:data:`~frontex_sfm.limits.MAX_MESH_FACES`. Warnings about skipped elements are one line per
+kind, with a count and the first line.
+
 Speed: the structure is tokenised with a regular expression, but the big bracketed arrays
 (point, coordIndex, ...) are cut out with ``str.find`` and parsed by numpy in one call, so a
 million-face file reads in a few seconds.
@@ -24,7 +31,6 @@ million-face file reads in a few seconds.
 
 from __future__ import annotations
 
-import gzip
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -32,6 +38,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputFileError
+from ..limits import MAX_MESH_FACES, MAX_WRL_BYTES, MAX_WRL_DEPTH, mib
 from ..progress import log
 
 # Fields whose values are plain numbers, parsed in bulk; ints are MFInt32 (strict: no "1.0").
@@ -97,6 +104,8 @@ class _Parser:
         self.path = path
         self.pos = 0
         self.defs: dict[str, _Node | None] = {}
+        self.depth = 0
+        self.notes = _Notes(path, self)
 
     # -- errors and tokens ------------------------------------------------------------------
     def line(self, pos: int) -> int:
@@ -154,8 +163,7 @@ class _Parser:
         if tok in ("PROTO", "EXTERNPROTO"):
             self.next()
             kind, name, _ = self.next()
-            log.warning("%s, line %d: %s %s is skipped; its instances are read as unknown nodes.",
-                        self.path, self.line(start), tok, name)
+            self.notes.add(f"{tok} definition(s) skipped (their instances are read as unknown nodes)", start)
             self._skip_balanced("[", "]")
             if tok == "PROTO":
                 self._skip_balanced("{", "}")
@@ -175,7 +183,17 @@ class _Parser:
                 depth += (tok == open_) - (tok == close)
 
     def node(self) -> _Node | None:
+        self.depth += 1
+        try:
+            return self._node()
+        finally:
+            self.depth -= 1
+
+    def _node(self) -> _Node | None:
         kind, tok, start = self.next()
+        if self.depth > MAX_WRL_DEPTH:
+            self.fail(f"nodes nest deeper than {MAX_WRL_DEPTH} levels (the limit); no real model needs that.",
+                      start, "Flatten the scene graph (exporters write a few levels).")
         if kind != "word":
             self.fail(f"expected a node, found {tok or 'the end of the file'!r}.", start)
         if tok == "NULL":
@@ -399,32 +417,41 @@ class _Collector:
         self.urls: list[str | None] = []
         self.seen: set[int] = set()
         self.transform_warned = False
+        self.n_faces = 0
 
-    def walk(self, node) -> None:
-        if isinstance(node, list):
-            for child in node:
-                self.walk(child)
-            return
-        if not isinstance(node, _Node):
-            return
-        if node.type == "Shape":
-            self.shape(node)
-        elif node.type in _GROUPS or (node.type not in ("LOD", "Switch") and "children" in node.fields):
-            if node.type == "Transform":
-                self._warn_transform(node)
-            self.walk(node.fields.get("children", []))
-        elif node.type == "LOD":
-            levels = node.fields.get("level", [])
-            self.walk(levels[:1] if isinstance(levels, list) else levels)
-        elif node.type == "Switch":
-            choice = node.fields.get("choice", [])
-            which = node.fields.get("whichChoice", -1)
-            choices = choice if isinstance(choice, list) else [choice]
-            if isinstance(which, float) and 0 <= which < len(choices):
-                self.walk(choices[int(which)])
-        elif node.type == "Inline":
-            log.warning("%s, line %d: Inline is not followed; its geometry is not read.",
-                        self.parser.path, self.parser.line(node.pos))
+    def walk(self, root) -> None:
+        """Visit the scene graph in file order; a node reached again (USE) is not walked again."""
+        stack = [root]
+        walked: set[int] = set()
+        while stack:
+            node = stack.pop()
+            if isinstance(node, list):
+                stack.extend(reversed(node))
+                continue
+            if not isinstance(node, _Node):
+                continue
+            if id(node) in walked:
+                if node.type == "Shape" or "children" in node.fields or node.type in ("LOD", "Switch"):
+                    self.parser.notes.add("reused (USE) node(s) read once", node.pos)
+                continue
+            walked.add(id(node))
+            if node.type == "Shape":
+                self.shape(node)
+            elif node.type in _GROUPS or (node.type not in ("LOD", "Switch") and "children" in node.fields):
+                if node.type == "Transform":
+                    self._warn_transform(node)
+                stack.append(node.fields.get("children", []))
+            elif node.type == "LOD":
+                levels = node.fields.get("level", [])
+                stack.append(levels[:1] if isinstance(levels, list) else levels)
+            elif node.type == "Switch":
+                choice = node.fields.get("choice", [])
+                which = node.fields.get("whichChoice", -1)
+                choices = choice if isinstance(choice, list) else [choice]
+                if isinstance(which, float) and 0 <= which < len(choices):
+                    stack.append(choices[int(which)])
+            elif node.type == "Inline":
+                self.parser.notes.add("Inline node(s) not followed; their geometry is not read", node.pos)
 
     def _warn_transform(self, node: _Node) -> None:
         for name, identity in _IDENTITY.items():
@@ -442,13 +469,13 @@ class _Collector:
         geometry = shape.fields.get("geometry")
         if geometry is None:
             return
+        if not isinstance(geometry, _Node):
+            return
         if geometry.type != "IndexedFaceSet":
-            log.warning("%s, line %d: %s geometry is skipped; only IndexedFaceSet is read.",
-                        self.parser.path, self.parser.line(geometry.pos), geometry.type)
+            self.parser.notes.add(f"{geometry.type} geometry skipped (only IndexedFaceSet is read)", geometry.pos)
             return
         if id(geometry) in self.seen:  # a USEd face set would only duplicate its faces
-            log.warning("%s, line %d: a reused (USE) IndexedFaceSet is read once.",
-                        self.parser.path, self.parser.line(geometry.pos))
+            self.parser.notes.add("reused (USE) node(s) read once", geometry.pos)
             return
         self.seen.add(id(geometry))
         self.face_set(geometry, _texture_url(shape))
@@ -493,11 +520,15 @@ class _Collector:
                    f"(indices 0 to {len(points) - 1}).", self._array_pos(ifs, "coordIndex", bad))
         short = int((lengths < 3).sum())
         if short:
-            log.warning("%s, line %d: %d polygon(s) with fewer than 3 corners dropped.",
-                        p.path, p.line(ifs.field_pos.get("coordIndex", ifs.pos)), short)
+            p.notes.add("polygon(s) with fewer than 3 corners dropped", ifs.field_pos.get("coordIndex", ifs.pos),
+                        short)
         if ifs.fields.get("convex", True) is False:
-            log.warning("%s, line %d: convex FALSE: polygons are still split as fans, which assumes "
-                        "convex polygons.", p.path, p.line(ifs.pos))
+            p.notes.add("face set(s) with convex FALSE: their polygons are still split as fans, which "
+                        "assumes convex polygons", ifs.pos)
+        self.n_faces += int(np.maximum(lengths - 2, 0).sum())
+        if self.n_faces > MAX_MESH_FACES:
+            p.fail(f"holds more than {MAX_MESH_FACES} triangles (the limit).", ifs.pos,
+                   "Simplify the mesh or split it into parts.")
         faces = _triangulate(starts, lengths, index)
 
         tex_faces = None
@@ -554,6 +585,38 @@ class _Collector:
                        list(self.urls), face_shape)
 
 
+class _Notes:
+    """Warnings about what is skipped, one line per kind with a count and the first line (a file
+    with a million skipped elements gives one line, not a million)."""
+
+    def __init__(self, path: Path, parser: "_Parser") -> None:
+        self.path, self.parser = path, parser
+        self.kinds: dict[str, list[int]] = {}  # message -> [count, first position]
+
+    def add(self, message: str, pos: int, count: int = 1) -> None:
+        entry = self.kinds.setdefault(message, [0, pos])
+        entry[0] += count
+
+    def emit(self) -> None:
+        for message, (count, pos) in self.kinds.items():
+            log.warning("%s: %d %s (first on line %d).", self.path, count, message, self.parser.line(pos))
+
+
+def _gunzip(path: Path, raw: bytes) -> bytes:
+    """Decompress a .wrl.gz, refusing more than MAX_WRL_BYTES of text (a gzip bomb)."""
+    import zlib
+
+    inflate = zlib.decompressobj(wbits=31)
+    try:
+        out = inflate.decompress(raw, MAX_WRL_BYTES + 1)
+    except zlib.error as exc:
+        raise InputFileError(path, f"is a damaged gzip file ({exc}).") from None
+    if len(out) > MAX_WRL_BYTES:
+        raise InputFileError(path, f"unpacks to more than the {mib(MAX_WRL_BYTES)} a VRML file may have "
+                             "(the limit).", "Simplify the mesh or split it into parts.")
+    return out
+
+
 def read_wrl(path: str | Path) -> WrlMesh:
     """Read the triangles, texture coordinates and texture urls of a VRML97 file.
 
@@ -575,10 +638,10 @@ def read_wrl(path: str | Path) -> WrlMesh:
     except OSError as exc:
         raise InputFileError(path, f"cannot be read ({exc.strerror}).") from None
     if raw[:2] == b"\x1f\x8b":
-        try:
-            raw = gzip.decompress(raw)
-        except (OSError, EOFError) as exc:
-            raise InputFileError(path, f"is a damaged gzip file ({exc}).") from None
+        raw = _gunzip(path, raw)
+    elif len(raw) > MAX_WRL_BYTES:
+        raise InputFileError(path, f"is {mib(len(raw))}, more than the {mib(MAX_WRL_BYTES)} a VRML file may have "
+                             "(the limit).", "Simplify the mesh or split it into parts.")
     text = raw.decode("utf-8", errors="replace")
     if text.startswith("\ufeff"):
         text = text[1:]
@@ -589,7 +652,10 @@ def read_wrl(path: str | Path) -> WrlMesh:
                              "Give a VRML97 .wrl file.", line=1)
     parser = _Parser(text, path)
     collector = _Collector(parser)
-    collector.walk(parser.scene())
+    try:
+        collector.walk(parser.scene())
+    finally:
+        parser.notes.emit()
     mesh = collector.result()
     if len(mesh.faces) == 0:
         raise InputFileError(path, "holds no IndexedFaceSet with faces.",
