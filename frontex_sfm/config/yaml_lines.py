@@ -70,10 +70,14 @@ class LineLoader(yaml.SafeLoader):
     def get_single_node(self):
         node = super().get_single_node()
         if node is not None and self._first_alias is not None:
-            extra = _expanded_size(node) - _distinct_nodes(node)
+            expanded = _expanded_size(node)
+            if expanded is None:
+                raise YAMLLimitError("an alias (*name) is used inside its own anchor (&name), which makes "
+                                     "an endless structure", self._first_alias.line + 1)
+            extra = expanded - _distinct_nodes(node)
             if extra > MAX_YAML_ALIAS_NODES:
-                raise YAMLLimitError(f"its aliases (*name) expand to {extra} more nodes, more than the "
-                                     f"limit of {MAX_YAML_ALIAS_NODES}", self._first_alias.line + 1)
+                raise YAMLLimitError(f"its aliases (*name) would add {extra} nodes when expanded, more than "
+                                     f"the limit of {MAX_YAML_ALIAS_NODES}", self._first_alias.line + 1)
         return node
 
 
@@ -85,10 +89,12 @@ def _children(node) -> list:
     return []
 
 
-def _expanded_size(root) -> int:
+def _expanded_size(root) -> int | None:
     """Nodes of the tree with every alias expanded, counted without expanding (memoised on the
-    node graph, which has no cycles once composed: PyYAML refuses recursive aliases)."""
+    node graph). An alias inside its own anchor (``&a [*a]``, which PyYAML composes into a
+    cycle) is infinitely large: None."""
     size: dict[int, int] = {}
+    open_: set[int] = set()
     stack = [(root, False)]
     while stack:
         node, done = stack.pop()
@@ -97,9 +103,13 @@ def _expanded_size(root) -> int:
         kids = _children(node)
         if done or not kids:
             size[id(node)] = 1 + sum(size[id(k)] for k in kids)
-        else:
-            stack.append((node, True))
-            stack.extend((k, False) for k in kids if id(k) not in size)
+            open_.discard(id(node))
+            continue
+        if any(id(k) in open_ or k is node for k in kids):
+            return None
+        open_.add(id(node))
+        stack.append((node, True))
+        stack.extend((k, False) for k in kids if id(k) not in size)
     return size[id(root)]
 
 
