@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from frontex_sfm.calibration import calibrate_photo, decompose_projection, dlt_projection
@@ -119,10 +119,57 @@ def test_two_planes_are_enough():
     assert _rel(lin.A, cam.K) < 1e-8
 
 
+def _figures(result, X: np.ndarray) -> dict[str, np.ndarray]:
+    """What the invariance test compares, each in the unit it is judged in: parameters relative
+    to themselves, R absolute, the centre relative to its distance from the points, RMS and the
+    linear A in pixels (A relative below)."""
+    return {"params": np.asarray(result.view.camera.params, dtype=np.float64),
+            "R": np.asarray(result.view.R), "center": np.asarray(result.view.center),
+            "rms": np.array([result.rms_px]), "A": np.asarray(result.linear.A)}
+
+
+def _differences(a: dict, b: dict, scale: float = 1.0, shift=0.0, extent: float = 1.0) -> dict[str, float]:
+    """Differences of b from a (b's world = scale * a's + shift), per figure in its unit."""
+    return {"params": float(np.max(np.abs(b["params"] - a["params"]) / np.maximum(np.abs(a["params"]), 1e-300))),
+            "R": float(np.abs(b["R"] - a["R"]).max()),
+            "center": float(np.linalg.norm(b["center"] - (scale * a["center"] + shift)) / extent),
+            "rms": float(abs(b["rms"][0] - a["rms"][0])),
+            "A": float(np.max(np.abs(b["A"] - a["A"]) / np.maximum(np.abs(a["A"]), 1.0)))}
+
+
+#: What the solver reaches on the same problem written twice (no shift, exact scale): its own
+#: convergence, not the input's rounding.
+SOLVER_FLOOR = {"params": 1e-7, "R": 1e-8, "center": 1e-7, "rms": 1e-7, "A": 1e-6}
+
+
+def invariance_tolerances(X: np.ndarray, uv: np.ndarray, cam, s: float, T: np.ndarray) -> dict[str, float]:
+    """Per figure: how far calibrating ``s X + T`` may move it from calibrating X (see the test)."""
+    fa = _figures(calibrate_photo(X, uv, cam.width, cam.height), X)
+    distance = float(np.linalg.norm(fa["center"] - X.mean(axis=0)))
+    spread = float(np.sqrt(((X - X.mean(axis=0)) ** 2).sum(axis=1).mean()))
+    delta = np.finfo(np.float64).eps * float(np.abs(s * X + T).max()) / (s * spread)
+    rho = 1e-6  # relative move of the points: far above rounding, small enough to be linear
+    sensitivity = dict.fromkeys(SOLVER_FLOOR, 0.0)
+    for k in range(3):
+        moved = X + rho * spread * np.random.default_rng(1000 + k).standard_normal(X.shape)
+        d = _differences(fa, _figures(calibrate_photo(moved, uv, cam.width, cam.height), moved), extent=distance)
+        sensitivity = {q: max(sensitivity[q], d[q] / rho) for q in d}
+    return {q: max(SOLVER_FLOOR[q], 10.0 * sensitivity[q] * delta) for q in SOLVER_FLOOR}
+
+
 @settings(max_examples=25, deadline=None)
 @given(shift=st.tuples(*[st.floats(-1e4, 1e4)] * 3), log_scale=st.floats(-3, 3),
        seed=st.integers(0, 50))
+@example(shift=(6536.0, 0.0, 0.0), log_scale=-3.0, seed=21)  # failed the fixed 1e-7 by chance (issue 9)
 def test_calibration_does_not_depend_on_world_origin_and_unit(shift, log_scale, seed):
+    """Moving and scaling the world changes the calibration only by what the rounding of the
+    moved points can: the points b is given are s X + T rounded to doubles, a relative error
+    of up to delta = eps max|s X + T| / (s spread(X)) of the point cloud (6536 units away
+    with s = 1e-3: 5e-10, where s = 1, T = 0 gives 1e-16). How much each figure moves per
+    relative change of the points is this case's conditioning, measured by moving the points
+    of the unshifted problem by a small known amount in a few random directions. The
+    tolerance is 10 x that sensitivity x delta (the factor covers directions worse than the
+    ones tried), and never below the solver's own floor (:data:`SOLVER_FLOOR`)."""
     rng = np.random.default_rng(seed)
     cam = random_camera(rng)
     X = random_points(rng, cam, 15)
@@ -130,9 +177,36 @@ def test_calibration_does_not_depend_on_world_origin_and_unit(shift, log_scale, 
     s, T = 10.0**log_scale, np.asarray(shift)
     a = calibrate_photo(X, uv, cam.width, cam.height)
     b = calibrate_photo(s * X + T, uv, cam.width, cam.height)
-    assert np.allclose(b.view.camera.params, a.view.camera.params, rtol=1e-7, atol=1e-6)
-    assert np.abs(b.view.R - a.view.R).max() < 1e-8
-    extent = s * np.linalg.norm(a.view.center - X.mean(axis=0))
-    assert np.linalg.norm(b.view.center - (s * a.view.center + T)) < 1e-7 * extent
-    assert abs(b.rms_px - a.rms_px) < 1e-7
-    assert np.allclose(b.linear.A, a.linear.A, rtol=1e-6, atol=1e-6)
+    distance = float(np.linalg.norm(a.view.center - X.mean(axis=0)))
+    got = _differences(_figures(a, X), _figures(b, X), s, T, s * distance)
+    tolerance = invariance_tolerances(X, uv, cam, s, T)
+    for q, value in got.items():
+        assert value < tolerance[q], (q, value, tolerance[q])
+
+
+def test_invariance_tolerance_still_catches_a_wrong_method():
+    """The tolerances above stay tight where the rounding is largest: on the case that failed
+    by chance (shift 6536, scale 1e-3, seed 21), a DLT without Hartley's normalisation, which
+    is badly conditioned far from the origin, lands more than 100 tolerances away from the
+    normalised one."""
+    from frontex_sfm.calibration.dlt import dlt_projection
+
+    rng = np.random.default_rng(21)
+    cam = random_camera(rng)
+    X = random_points(rng, cam, 15)
+    uv = cam.project(X) + rng.normal(0, 0.5, (15, 2))
+    s, T = 1e-3, np.array([6536.0, 0.0, 0.0])
+    Xb = s * X + T
+
+    def unnormalised(X3, uv2):
+        rows = []
+        for (x, y, z), (u, v) in zip(X3, uv2):
+            rows.append([x, y, z, 1, 0, 0, 0, 0, -u * x, -u * y, -u * z, -u])
+            rows.append([0, 0, 0, 0, x, y, z, 1, -v * x, -v * y, -v * z, -v])
+        return np.linalg.svd(np.asarray(rows))[2][-1].reshape(3, 4)
+
+    good = decompose_projection(dlt_projection(Xb, uv), Xb)
+    bad = decompose_projection(unnormalised(Xb, uv), Xb)
+    extent = np.linalg.norm(good.center - (s * X.mean(axis=0) + T))
+    tolerance = invariance_tolerances(X, uv, cam, s, T)["center"]
+    assert np.linalg.norm(bad.center - good.center) / extent > 100 * tolerance
