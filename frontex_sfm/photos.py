@@ -171,7 +171,7 @@ def _decode_jpeg(path: Path, factor: int) -> np.ndarray:
             if factor > 1:  # libjpeg's DCT scaling, as OpenCV's IMREAD_REDUCED_COLOR_k
                 image.draft(image.mode, (image.size[0] // factor, image.size[1] // factor))
             image.load()
-            rgb = np.asarray(image.convert("RGB"))
+            rgb = np.array(image if image.mode == "RGB" else image.convert("RGB"))  # writable, like imread's
     except _pil_errors() as exc:
         raise PhotoError(f"{path} is truncated or damaged ({exc}).") from None
     return np.ascontiguousarray(rgb)

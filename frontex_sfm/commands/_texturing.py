@@ -60,7 +60,10 @@ def run_texturing(scene, args: argparse.Namespace, output_dir: Path) -> int:
 
     check_output_dir(output_dir)  # still writable, before the run, not after it
     if "check" in scene.notes:
+        from ..outputs import write_marker
+
         written = scene.notes["check"].write(output_dir / "check")
+        write_marker(output_dir)  # frontex's folder from now on, also if texturing then fails
         log.info("control-point check report: %s", ", ".join(str(p) for p in written.values()))
 
     texture_options = model_from_flags(args, TextureOptions)
