@@ -164,7 +164,15 @@ def _decode_jpeg(path: Path, factor: int) -> np.ndarray:
     from PIL import Image
 
     try:
-        with Image.open(path) as image:
+        image = Image.open(path)
+    except Image.DecompressionBombError:
+        # more pixels than Pillow opens by default; its size matched its camera's in the check
+        # before the run, so it is not a hostile header: OpenCV (limit 2^30 pixels) decodes it
+        return _decode_opencv(path, factor)
+    except _pil_errors() as exc:
+        raise PhotoError(f"{path} is truncated or damaged ({exc}).") from None
+    try:
+        with image:
             if image.mode not in ("RGB", "L"):  # CMYK, ...: OpenCV's conversion, as before
                 image.load()  # strict: raises on a truncated file
                 return _decode_opencv(path, factor)
