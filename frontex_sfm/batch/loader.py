@@ -17,11 +17,11 @@ from pathlib import Path
 import yaml
 from pydantic import BaseModel, ValidationError
 
+from ..config.describe import describe_field, field_at, format_path, format_value
 from ..config.yaml_lines import LineMap, LineSeq, error_line, load_with_lines
 from ..errors import FrontexError
 from ..limits import MAX_JOB_FILE_BYTES, read_text_file
 from ..outputs import overlap_problem
-from ..config.describe import describe_field, field_at, format_path, format_value
 from .jobs import INPUT_FIELDS, Job
 
 TOP_KEYS = ("defaults", "jobs")
