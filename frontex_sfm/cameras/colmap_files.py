@@ -53,9 +53,14 @@ class _Bin:
         self.data = path.read_bytes()
         self.pos = 0
         self.record = ""
+        self.start = 0
+
+    def begin(self, record: str) -> None:
+        """The next bytes are ``record`` (for messages: its name and first byte)."""
+        self.record, self.start = record, self.pos
 
     def fail(self, problem: str):
-        where = f" ({self.record}, byte {self.pos})" if self.record else ""
+        where = f" ({self.record}, from byte {self.start})" if self.record else ""
         raise InputFileError(self.path, f"is not a valid COLMAP {self.what} file: {problem}{where}.", FIX)
 
     def take(self, fmt: str) -> tuple:
@@ -93,7 +98,7 @@ def check_binary_model(folder: Path) -> None:
     cameras: set[int] = set()
     f = _Bin(folder / "cameras.bin", "cameras")
     for k in range(f.count(24)):
-        f.record = f"camera {k + 1}"
+        f.begin(f"camera {k + 1}")
         camera_id, model_id, _, _ = f.take("<IiQQ")
         n = _num_params(model_id)
         if n is None:
@@ -109,7 +114,7 @@ def check_binary_model(folder: Path) -> None:
     if (folder / "rigs.bin").exists() or (folder / "frames.bin").exists():
         f = _Bin(folder / "rigs.bin", "rigs")
         for k in range(f.count(8)):
-            f.record = f"rig {k + 1}"
+            f.begin(f"rig {k + 1}")
             rig_id, num_sensors = f.take("<II")
             for j in range(num_sensors):
                 sensor_type, sensor_id = f.take("<iI")
@@ -122,7 +127,7 @@ def check_binary_model(folder: Path) -> None:
         frame_images = set()
         f = _Bin(folder / "frames.bin", "frames")
         for k in range(f.count(68)):
-            f.record = f"frame {k + 1}"
+            f.begin(f"frame {k + 1}")
             _, rig_id = f.take("<II")
             f.skip(56)
             (num_data,) = f.take("<I")
@@ -137,7 +142,7 @@ def check_binary_model(folder: Path) -> None:
     points_per_image: dict[int, int] = {}
     f = _Bin(folder / "images.bin", "images")
     for k in range(f.count(73)):
-        f.record = f"image {k + 1}"
+        f.begin(f"image {k + 1}")
         image_id = f.take("<I")[0]
         f.skip(56)
         (camera_id,) = f.take("<I")
@@ -160,7 +165,7 @@ def check_binary_model(folder: Path) -> None:
         f = _Bin(folder / "points3D.bin", "points3D")
         starts, lengths = [], []
         for k in range(f.count(51)):
-            f.record = f"point {k + 1}"
+            f.begin(f"point {k + 1}")
             f.skip(43)
             (track_length,) = f.take("<Q")
             starts.append(f.skip(8 * track_length))
@@ -185,7 +190,7 @@ def _check_tracks(f: _Bin, starts: np.ndarray, lengths: np.ndarray, points_per_i
     in_range = known & (pairs[:, 1] < counts[np.minimum(where, len(ids) - 1)])
     if not in_range.all():
         bad = int(np.flatnonzero(~in_range)[0])
-        f.record = f"point {int(point[bad]) + 1}"
+        f.record, f.start = f"point {int(point[bad]) + 1}", int(starts[point[bad]]) - 51  # its id, xyz, ..., length
         image_id, index = int(pairs[bad, 0]), int(pairs[bad, 1])
         if not known[bad]:
             f.fail(f"its track names image {image_id}, which images.bin does not hold")
