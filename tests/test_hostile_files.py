@@ -198,6 +198,7 @@ def _model_copy(tmp_path: Path) -> Path:
     ("half", "images.bin", "ends early"),
     ("camera_id", "images.bin", "names camera 7, which cameras.bin does not hold"),
     ("track", "points3D.bin", "which images.bin does not hold"),
+    ("backref", "images.bin", "gives that keypoint another 3D point"),
 ])
 def test_broken_colmap_binary_files(tmp_path, damage, file, needle):
     model = _model_copy(tmp_path)
@@ -211,7 +212,18 @@ def test_broken_colmap_binary_files(tmp_path, damage, file, needle):
         data[8 + 4 + 56:8 + 4 + 56 + 4] = struct.pack("<I", 7)
     elif damage == "track":  # first point: id, xyz, rgb, error (43), track length (8), then an image id
         data[8 + 43 + 8:8 + 43 + 8 + 4] = struct.pack("<I", 999)
-    path.write_bytes(bytes(data))
+    elif damage == "backref":  # the first image's first keypoint with a 3D point loses it
+        start = 8 + 4 + 56 + 4
+        start = data.index(b"\0", start) + 1
+        (n,) = struct.unpack_from("<Q", data, start)
+        keypoints = np.frombuffer(bytes(data[start + 8:start + 8 + 24 * n]), dtype=[("xy", "<f8", 2), ("id", "<u8")])
+        k = int(np.flatnonzero(keypoints["id"] != np.iinfo(np.uint64).max)[0])
+        data[start + 8 + 24 * k + 16:start + 8 + 24 * k + 24] = struct.pack("<Q", np.iinfo(np.uint64).max)
+        path = model / "points3D.bin"  # where the contradiction shows: a track names that keypoint
+    if damage != "backref":
+        path.write_bytes(bytes(data))
+    else:
+        (model / file).write_bytes(bytes(data))
     r = frontex("texture", "--colmap", model, "--images", SAMPLE_WS / "images", "--mesh",
                 SAMPLE_WS / "meshed-poisson.ply", "-o", tmp_path / "out", "-q")
     line = user_error(r, "texture", path, needle, "colmap model_converter")

@@ -140,7 +140,8 @@ def check_binary_model(folder: Path) -> None:
         f.done()
 
     points_per_image: dict[int, int] = {}
-    f = _Bin(folder / "images.bin", "images")
+    keypoints_at: dict[int, int] = {}  # image id -> offset of its keypoints (x, y, point3D id)
+    images = f = _Bin(folder / "images.bin", "images")
     for k in range(f.count(73)):
         f.begin(f"image {k + 1}")
         image_id = f.take("<I")[0]
@@ -151,7 +152,7 @@ def check_binary_model(folder: Path) -> None:
             f.fail("an image name is not ended by a 0 byte")
         f.pos = end + 1
         (num_points,) = f.take("<Q")
-        f.skip(24 * num_points)
+        keypoints_at[image_id] = f.skip(24 * num_points)
         if camera_id not in cameras:
             f.fail(f"image {image_id} names camera {camera_id}, which cameras.bin does not hold")
         if frame_images is not None and image_id not in frame_images:
@@ -171,31 +172,44 @@ def check_binary_model(folder: Path) -> None:
             starts.append(f.skip(8 * track_length))
             lengths.append(track_length)
         f.done()
-        _check_tracks(f, np.asarray(starts, np.int64), np.asarray(lengths, np.int64), points_per_image)
+        _check_tracks(f, np.asarray(starts, np.int64), np.asarray(lengths, np.int64), points_per_image,
+                      images, keypoints_at)
 
 
-def _check_tracks(f: _Bin, starts: np.ndarray, lengths: np.ndarray, points_per_image: dict[int, int]) -> None:
-    """Every track element's image exists and its keypoint index is in range (vectorised)."""
+def _check_tracks(f: _Bin, starts: np.ndarray, lengths: np.ndarray, points_per_image: dict[int, int],
+                  images: _Bin, keypoints_at: dict[int, int]) -> None:
+    """Every track element's image exists, its keypoint index is in range, and that keypoint
+    names the point back (as pycolmap checks), all vectorised over the elements."""
     total = int(lengths.sum())
     if total == 0:
         return
     point = np.repeat(np.arange(len(starts)), lengths)
     offset = np.repeat(starts, lengths) + 8 * (np.arange(total) - np.repeat(np.cumsum(lengths) - lengths, lengths))
     raw = np.frombuffer(f.data, dtype=np.uint8)
-    pairs = raw[offset[:, None] + np.arange(8)].copy().view("<u4").reshape(-1, 2)
+    pairs = raw[offset[:, None] + np.arange(8)].copy().view("<u4").reshape(-1, 2).astype(np.int64)
     ids = np.array(sorted(points_per_image), dtype=np.int64)
     counts = np.array([points_per_image[i] for i in ids], dtype=np.int64)
-    where = np.searchsorted(ids, pairs[:, 0])
-    known = (where < len(ids)) & (ids[np.minimum(where, len(ids) - 1)] == pairs[:, 0])
-    in_range = known & (pairs[:, 1] < counts[np.minimum(where, len(ids) - 1)])
-    if not in_range.all():
-        bad = int(np.flatnonzero(~in_range)[0])
+    where = np.minimum(np.searchsorted(ids, pairs[:, 0]), max(len(ids) - 1, 0))
+    known = (ids[where] == pairs[:, 0]) if len(ids) else np.zeros(total, bool)
+    in_range = known & (pairs[:, 1] < counts[where])
+    back = np.zeros(total, bool)
+    if in_range.any():
+        at = np.array([keypoints_at[i] for i in ids], dtype=np.int64)[where] + 24 * pairs[:, 1] + 16
+        at = np.where(in_range, at, 0)
+        named = np.frombuffer(images.data, dtype=np.uint8)[at[:, None] + np.arange(8)].copy().view("<u8").ravel()
+        point_ids = raw[(starts - 51)[:, None] + np.arange(8)].copy().view("<u8").ravel()
+        back = in_range & (named == point_ids[point])
+    if not back.all():
+        bad = int(np.flatnonzero(~back)[0])
         f.record, f.start = f"point {int(point[bad]) + 1}", int(starts[point[bad]]) - 51  # its id, xyz, ..., length
         image_id, index = int(pairs[bad, 0]), int(pairs[bad, 1])
         if not known[bad]:
             f.fail(f"its track names image {image_id}, which images.bin does not hold")
-        f.fail(f"its track names keypoint {index} of image {image_id}, which has "
-               f"{points_per_image[image_id]} keypoints")
+        if not in_range[bad]:
+            f.fail(f"its track names keypoint {index} of image {image_id}, which has "
+                   f"{points_per_image[image_id]} keypoints")
+        f.fail(f"its track names keypoint {index} of image {image_id}, but images.bin gives that keypoint "
+               "another 3D point")
 
 
 # ----------------------------------------------------------------------------------------------
@@ -246,6 +260,7 @@ def check_text_model(folder: Path) -> None:
 
     path = folder / "images.txt"
     points_per_image: dict[int, int] = {}
+    point_of_keypoint: dict[int, list[int]] = {}
     lines = _raw_lines(path)
     k = 0
     while k < len(lines):  # as COLMAP reads it: a pose line, then the next line (maybe empty)
@@ -266,6 +281,7 @@ def check_text_model(folder: Path) -> None:
             _text_fail(path, k, "a keypoint line holds X Y POINT3D_ID triples")
         _numbers(path, k, points)
         points_per_image[image_id] = len(points) // 3
+        point_of_keypoint[image_id] = _numbers(path, k, points[2::3], int)
 
     path = folder / "points3D.txt"
     if not path.exists():
@@ -275,9 +291,13 @@ def check_text_model(folder: Path) -> None:
             _text_fail(path, line, "a point line is POINT3D_ID X Y Z R G B ERROR followed by IMAGE_ID POINT2D_IDX pairs")
         _numbers(path, line, fields[1:8])
         track = _numbers(path, line, fields[8:], int)
+        point_id = _numbers(path, line, fields[:1], int)[0]
         for image_id, index in zip(track[::2], track[1::2]):
             if image_id not in points_per_image:
                 _text_fail(path, line, f"its track names image {image_id}, which images.txt does not hold")
             if not 0 <= index < points_per_image[image_id]:
                 _text_fail(path, line, f"its track names keypoint {index} of image {image_id}, which has "
                                        f"{points_per_image[image_id]} keypoints")
+            if point_of_keypoint[image_id][index] != point_id:
+                _text_fail(path, line, f"its track names keypoint {index} of image {image_id}, but images.txt "
+                                       "gives that keypoint another 3D point")
