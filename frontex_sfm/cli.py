@@ -74,6 +74,11 @@ def main(argv: list[str] | None = None) -> int:
     setup_logging(quiet=args.quiet, verbose=args.verbose)
     from .report.provenance import command_line
 
+    from .config.cli_flags import deprecation_warnings
+    from .progress import log
+
+    for warning in deprecation_warnings(args):
+        log.warning("%s", warning)
     try:
         with command_line(sys.argv[1:] if argv is None else argv):  # for report.json's provenance
             return int(args._module.main(args) or 0)

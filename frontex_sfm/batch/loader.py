@@ -17,9 +17,11 @@ from pathlib import Path
 import yaml
 from pydantic import BaseModel, ValidationError
 
+from ..config.describe import describe_field, field_at, format_path, format_value
 from ..config.yaml_lines import LineMap, LineSeq, error_line, load_with_lines
 from ..errors import FrontexError
-from .describe import describe_field, field_at, format_path, format_value
+from ..limits import MAX_JOB_FILE_BYTES, read_text_file
+from ..outputs import overlap_problem
 from .jobs import INPUT_FIELDS, Job
 
 TOP_KEYS = ("defaults", "jobs")
@@ -44,14 +46,11 @@ class LoadedJob:
 
 def read_yaml(path: Path):
     """Parse ``path``; syntax errors become FrontexError with the line."""
+    if not path.exists():
+        raise FrontexError(f"{path}: no such file.")
+    text = read_text_file(path, MAX_JOB_FILE_BYTES, "job file")
     try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise FrontexError(f"{path}: no such file.") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise FrontexError(f"{path}: cannot be read ({exc}).") from None
-    try:
-        return load_with_lines(text)
+        return load_with_lines(text, source=path)
     except yaml.YAMLError as exc:
         line = f", line {error_line(exc)}" if error_line(exc) is not None else ""
         problem = getattr(exc, "problem", None) or str(exc)
@@ -267,10 +266,10 @@ def validate_jobs(jobs: list[LoadedJob]) -> None:
         elif out.exists() and not out.is_dir():
             problems.append(f"{lj.location()}: output {out} is a file; expected a folder.")
         for key, value in _all_inputs(job).items():
-            inside = _is_within(out, value)
-            if _is_within(value, out) or (inside and key != "workspace"):
-                problems.append(f"{lj.location()}: output {out} overlaps the input {key} {value}; "
-                                "outputs are replaced as a whole, so they must be apart from the inputs.")
+            # the rule of every command (outputs.overlap_problem); a batch output is replaced as a whole
+            problem = overlap_problem(out, key, value, container=key == "workspace", flag="output")
+            if problem:
+                problems.append(f"{lj.location()}: {problem}")
     if problems:
         raise FrontexError(f"{len(problems)} problem(s) across the jobs; nothing was run.\n"
                            + "\n".join(f"  {p}" for p in problems))
@@ -289,15 +288,6 @@ def _all_inputs(job: Job) -> dict[str, Path]:
         paths.update({"workspace photos": found.images, "workspace model": found.sparse,
                       "workspace mesh": found.mesh})
     return paths
-
-
-def _is_within(path: Path, folder: Path) -> bool:
-    """True when ``path`` is ``folder`` or inside it."""
-    try:
-        Path(path).absolute().relative_to(Path(folder).absolute())
-        return True
-    except ValueError:
-        return False
 
 
 def load_jobs(paths) -> list[LoadedJob]:

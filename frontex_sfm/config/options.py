@@ -187,6 +187,9 @@ class TextureOptions(_Options):
     unseen_colour: list[Annotated[int, Field(ge=0, le=255)]] = Field(
         default_factory=lambda: [255, 0, 255], min_length=3, max_length=3,
         description="with unseen_fill mark: R G B (0-255) of the texels no photo sees")
+    allow_photos_outside: bool = Field(
+        False, description="read photos whose COLMAP image name (../x.jpg, an absolute path) or a symlink "
+                           "in the photos folder leads outside that folder; off: such photos are refused")
     threads: Union[PositiveInt, None] = Field(
         None, description="worker threads for the stages that work per photo or per page; None: all "
                           "cores. The output is the same, byte for byte, for every value")
