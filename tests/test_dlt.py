@@ -10,6 +10,7 @@ from hypothesis import strategies as st
 from frontex_sfm.calibration import calibrate_photo, decompose_projection, dlt_projection
 from frontex_sfm.calibration.dlt import planarity
 from frontex_sfm.calibration.synthetic import random_camera, random_points
+from frontex_sfm.config.options import CalibrateOptions
 from frontex_sfm.errors import FrontexError
 
 
@@ -139,12 +140,15 @@ def _differences(a: dict, b: dict, scale: float = 1.0, shift=0.0, extent: float 
 
 #: What the solver reaches on the same problem written twice (no shift, exact scale): its own
 #: convergence, not the input's rounding.
+# One fixed model: with "auto" (the default) a change of the points this small can still flip a
+# near-tie between models, which is a decision, not a conditioning (its tests are in test_refine).
+PINHOLE = CalibrateOptions(camera_model="PINHOLE")
 SOLVER_FLOOR = {"params": 1e-7, "R": 1e-8, "center": 1e-7, "rms": 1e-7, "A": 1e-6}
 
 
 def invariance_tolerances(X: np.ndarray, uv: np.ndarray, cam, s: float, T: np.ndarray) -> dict[str, float]:
     """Per figure: how far calibrating ``s X + T`` may move it from calibrating X (see the test)."""
-    fa = _figures(calibrate_photo(X, uv, cam.width, cam.height), X)
+    fa = _figures(calibrate_photo(X, uv, cam.width, cam.height, options=PINHOLE), X)
     distance = float(np.linalg.norm(fa["center"] - X.mean(axis=0)))
     spread = float(np.sqrt(((X - X.mean(axis=0)) ** 2).sum(axis=1).mean()))
     delta = np.finfo(np.float64).eps * float(np.abs(s * X + T).max()) / (s * spread)
@@ -152,7 +156,7 @@ def invariance_tolerances(X: np.ndarray, uv: np.ndarray, cam, s: float, T: np.nd
     sensitivity = dict.fromkeys(SOLVER_FLOOR, 0.0)
     for k in range(3):
         moved = X + rho * spread * np.random.default_rng(1000 + k).standard_normal(X.shape)
-        d = _differences(fa, _figures(calibrate_photo(moved, uv, cam.width, cam.height), moved), extent=distance)
+        d = _differences(fa, _figures(calibrate_photo(moved, uv, cam.width, cam.height, options=PINHOLE), moved), extent=distance)
         sensitivity = {q: max(sensitivity[q], d[q] / rho) for q in d}
     return {q: max(SOLVER_FLOOR[q], 10.0 * sensitivity[q] * delta) for q in SOLVER_FLOOR}
 
@@ -175,8 +179,8 @@ def test_calibration_does_not_depend_on_world_origin_and_unit(shift, log_scale, 
     X = random_points(rng, cam, 15)
     uv = cam.project(X) + rng.normal(0, 0.5, (15, 2))
     s, T = 10.0**log_scale, np.asarray(shift)
-    a = calibrate_photo(X, uv, cam.width, cam.height)
-    b = calibrate_photo(s * X + T, uv, cam.width, cam.height)
+    a = calibrate_photo(X, uv, cam.width, cam.height, options=PINHOLE)
+    b = calibrate_photo(s * X + T, uv, cam.width, cam.height, options=PINHOLE)
     distance = float(np.linalg.norm(a.view.center - X.mean(axis=0)))
     got = _differences(_figures(a, X), _figures(b, X), s, T, s * distance)
     tolerance = invariance_tolerances(X, uv, cam, s, T)

@@ -21,6 +21,7 @@ import pytest
 
 from frontex_sfm.cameras.view import make_view
 from frontex_sfm.config.options import ExportOptions, TextureOptions
+from frontex_sfm.outputs import MARKER_NAME
 from frontex_sfm.pipeline import load_scene, texture, write_outputs
 from frontex_sfm.report.renders import ModelRenderer
 from frontex_sfm.synthetic import psnr, render_textured
@@ -187,7 +188,8 @@ def test_no_report_flag_and_no_evidence(textured, tmp_path):
     assert not (tmp_path / "a" / "report.html").exists() and (tmp_path / "a" / "report.json").is_file()
     by_hand = TexturedMesh(mesh.vertices, mesh.faces, mesh.uvs, mesh.face_page, mesh.pages)
     written = write_outputs(by_hand, tmp_path / "b", ExportOptions(formats=["obj"]))
-    assert {p.name for p in written} == {"model.obj", "model.mtl", "model_page0.png", "report.json"}
+    # no report.html without the run's evidence; frontex's own marker beside the files
+    assert {p.name for p in written} == {"model.obj", "model.mtl", "model_page0.png", "report.json", MARKER_NAME}
 
 
 # ----------------------------------------------------------------------------------------------
