@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..cameras.view import View, project_points
+from ..cameras.view import View, cam_to_img, project_points
 from ..progress import log
 from .parallel import thread_map
 from .visibility import DepthMap, points_visible
@@ -60,6 +60,20 @@ BORDER_FLOOR = 0.05  # area_angle_border: the factor of a face whose centroid is
 SMALL_FACE_PX = 64.0  # faces smaller than this in a photo are tested for visibility at their centroid only
 
 
+class FaceGeometry:
+    """What every photo's scoring needs of the mesh, computed once: centroids (F, 3) and their
+    columns, corner indices as three contiguous columns, normal . centroid (F,). One-dimensional
+    gathers of contiguous columns are several times cheaper than gathers of (N, 3) rows, which is
+    where most of the per-photo time went."""
+
+    def __init__(self, vertices: np.ndarray, faces: np.ndarray, normals: np.ndarray,
+                 centroids: np.ndarray | None = None, n_dot_c: np.ndarray | None = None):
+        faces = np.asarray(faces)
+        self.centroid = np.ascontiguousarray(vertices[faces].mean(axis=1) if centroids is None else centroids)
+        self.n_dot_c = np.einsum("ij,ij->i", normals, self.centroid) if n_dot_c is None else n_dot_c
+        self.corners = [np.ascontiguousarray(faces[:, k]) for k in range(3)]
+
+
 def score_faces(
     view: View,
     depth_map: DepthMap,
@@ -72,54 +86,56 @@ def score_faces(
     depth_tolerance: float = 0.01,
     centroids: np.ndarray | None = None,
     n_dot_c: np.ndarray | None = None,
+    geometry: FaceGeometry | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Score every face for one photo.
 
     Args:
         vertices: (V, 3) scene frame; faces: (F, 3); normals: (F, 3) unit; areas: (F,) units^2.
-        centroids: optional (F, 3) face centroids and n_dot_c (F,) normal . centroid, computed
-            once for all photos by select_views.
+        centroids: optional (F, 3) face centroids and n_dot_c (F,) normal . centroid, or
+            ``geometry`` (both and more), computed once for all photos by select_views.
 
     Returns:
         score: (F,) float32, 0 where the photo cannot paint the face.
         pixels_per_unit: (F,) float32.
     """
+    g = geometry if geometry is not None else FaceGeometry(vertices, faces, normals, centroids, n_dot_c)
     n_faces = len(faces)
     out_score = np.zeros(n_faces, dtype=np.float32)
     out_ppu = np.zeros(n_faces, dtype=np.float32)
-    centroid = vertices[faces].mean(axis=1) if centroids is None else centroids
-    if n_dot_c is None:
-        n_dot_c = np.einsum("ij,ij->i", normals, centroid)
     # Facing the camera and in front of it first (matrix-vector products over all faces), the
     # rest only for the faces that pass.
-    C = view.center
-    to_cam_dot_n = normals @ C - n_dot_c
-    z_centroid = centroid @ view.R[2] + view.t[2]
+    R, t = view.R, view.t
+    C = -R.T @ t
+    to_cam_dot_n = normals @ C - g.n_dot_c
+    z_centroid = g.centroid @ R[2] + t[2]
     cand = np.flatnonzero((to_cam_dot_n > 0) & (z_centroid > 0))
-    to_cam = C - centroid[cand]
+    centroid = np.take(g.centroid, cand, axis=0)
+    to_cam = C - centroid
     dist = np.sqrt(to_cam[:, 0] * to_cam[:, 0] + to_cam[:, 1] * to_cam[:, 1] + to_cam[:, 2] * to_cam[:, 2])
     cos_c = to_cam_dot_n[cand] / np.maximum(dist, 1e-300)
-    keep = cos_c > min_angle_cos
-    cand, cos_c = cand[keep], cos_c[keep]
+    keep = np.flatnonzero(cos_c > min_angle_cos)
+    cand, cos_c, centroid = cand[keep], cos_c[keep], np.take(centroid, keep, axis=0)
     if len(cand) == 0:
         return out_score, out_ppu
-    # Every vertex projected once (not once per face corner).
+    # Every vertex projected once (not once per face corner), kept as contiguous columns.
     uv_vert, front_vert = project_points(view, vertices)
+    u_vert, v_vert = np.ascontiguousarray(uv_vert[:, 0]), np.ascontiguousarray(uv_vert[:, 1])
     with np.errstate(invalid="ignore"):
-        in_image = front_vert & (uv_vert[:, 0] >= 0) & (uv_vert[:, 0] < view.width) \
-            & (uv_vert[:, 1] >= 0) & (uv_vert[:, 1] < view.height)
-    f = faces[cand]
-    all_front = front_vert[f[:, 0]] & front_vert[f[:, 1]] & front_vert[f[:, 2]]
-    uv_c, _ = project_points(view, centroid[cand])  # (the centroids are in front: z_centroid > 0)
+        in_image = front_vert & (u_vert >= 0) & (u_vert < view.width) & (v_vert >= 0) & (v_vert < view.height)
+    f0, f1, f2 = (c[cand] for c in g.corners)
+    all_front = front_vert[f0] & front_vert[f1] & front_vert[f2]
+    uv_c, _ = cam_to_img(view.camera, centroid @ R.T + t)  # (the centroids are in front: z_centroid > 0)
     with np.errstate(invalid="ignore"):
         inside_c = (uv_c[:, 0] >= 0) & (uv_c[:, 0] < view.width) & (uv_c[:, 1] >= 0) & (uv_c[:, 1] < view.height)
-    near_image = in_image[f[:, 0]] | in_image[f[:, 1]] | in_image[f[:, 2]] | inside_c
-    ok = all_front & near_image  # every corner in front, and near the image
-    cand, uv_c, cos_c, f = cand[ok], uv_c[ok], cos_c[ok], f[ok]
-    uv_v = uv_vert[f]
-    e1 = uv_v[:, 1] - uv_v[:, 0]
-    e2 = uv_v[:, 2] - uv_v[:, 0]
-    area_px = 0.5 * np.abs(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0])
+    near_image = in_image[f0] | in_image[f1] | in_image[f2] | inside_c
+    ok = np.flatnonzero(all_front & near_image)  # every corner in front, and near the image
+    cand, uv_c, cos_c = cand[ok], np.take(uv_c, ok, axis=0), cos_c[ok]
+    f0, f1, f2 = f0[ok], f1[ok], f2[ok]
+    u0, v0 = u_vert[f0], v_vert[f0]
+    e1u, e1v = u_vert[f1] - u0, v_vert[f1] - v0
+    e2u, e2v = u_vert[f2] - u0, v_vert[f2] - v0
+    area_px = 0.5 * np.abs(e1u * e2v - e1v * e2u)
     area_px = np.where(np.isfinite(area_px), area_px, 0.0)
     # Seen fraction: small faces at their centroid, larger ones at FACE_SAMPLES.
     seen_fraction = np.zeros(len(cand))
@@ -162,29 +178,35 @@ def select_views(
     """The K best photos of every face over all photos (streamed: one photo's scores at a time,
     scored on ``threads`` threads (None: all cores) and merged in photo order)."""
     n_faces = len(faces)
-    top_view = np.full((n_faces, k), -1, dtype=np.int32)
-    top_score = np.zeros((n_faces, k), dtype=np.float32)
-    top_ppu = np.zeros((n_faces, k), dtype=np.float32)
-    cols = np.arange(k)[None, :]
-    centroids = vertices[faces].mean(axis=1)
-    n_dot_c = np.einsum("ij,ij->i", normals, centroids)
+    geometry = FaceGeometry(vertices, faces, normals)
+    # The K best so far as K contiguous columns each (best first): a photo's scores are inserted
+    # by a bubble pass over the columns, on the rows it enters only.
+    top_s = [np.zeros(n_faces, dtype=np.float32) for _ in range(k)]
+    top_v = [np.full(n_faces, -1, dtype=np.int32) for _ in range(k)]
+    top_p = [np.zeros(n_faces, dtype=np.float32) for _ in range(k)]
+
     def score_one(item):
         view, depth_map = item
         return score_faces(view, depth_map, vertices, faces, normals, areas,
                            score=score, min_angle_cos=min_angle_cos, depth_tolerance=depth_tolerance,
-                           centroids=centroids, n_dot_c=n_dot_c)
+                           geometry=geometry)
 
     for index, (view, (s, ppu)) in enumerate(zip(views, thread_map(score_one, zip(views, depth_maps), threads))):
         log.debug("view selection: %s scores %d faces", view.name, int((s > 0).sum()))
-        # Insert the new score into the rows it enters; ties keep the earlier photo (deterministic).
-        rows = np.flatnonzero(s > top_score[:, -1])
+        rows = np.flatnonzero(s > top_s[-1])
         if len(rows) == 0:
             continue
-        new_s = s[rows][:, None]
-        pos = (top_score[rows] >= new_s).sum(axis=1)[:, None]
-        prev = np.maximum(cols - 1, 0)
-        for table, value in ((top_view, index), (top_ppu, ppu[rows][:, None]), (top_score, new_s)):
-            old = table[rows]
-            table[rows] = np.where(cols < pos, old, np.where(cols == pos, value, old[:, prev[0]]))
+        x, xv, xp = s[rows], np.full(len(rows), index, dtype=np.int32), ppu[rows]
+        placed = np.zeros(len(rows), dtype=bool)
+        for j in range(k):
+            # The new photo goes before the first column it beats strictly (ties keep the earlier
+            # photo: deterministic); every column after it moves down one.
+            old, old_v, old_p = top_s[j][rows], top_v[j][rows], top_p[j][rows]
+            up = placed | (x > old)
+            placed = up
+            top_s[j][rows], x = np.where(up, x, old), np.where(up, old, x)
+            top_v[j][rows], xv = np.where(up, xv, old_v), np.where(up, old_v, xv)
+            top_p[j][rows], xp = np.where(up, xp, old_p), np.where(up, old_p, xp)
+    top_view, top_score, top_ppu = (np.stack(t, axis=1) for t in (top_v, top_s, top_p))
     top_view[top_score <= 0] = -1
     return ViewCandidates(view=top_view, score=top_score, pixels_per_unit=top_ppu)
