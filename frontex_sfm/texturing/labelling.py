@@ -47,64 +47,82 @@ def shared_edges(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, n
 
 
 class _Energy:
-    """The terms of E for vectorised evaluation (see module docstring)."""
+    """The terms of E for vectorised evaluation (see module docstring).
+
+    Stored for the expansion moves' many lookups as contiguous columns (one-dimensional gathers
+    are several times cheaper than gathers of (N, K) or (N, 3) rows): the candidate photos per
+    column k, the face colours per channel, the two faces of every edge. Colours go around as
+    tuples of three (N,) float64 channels."""
 
     def __init__(self, candidates: ViewCandidates, pairs: np.ndarray, edge_px: np.ndarray,
                  face_colour: np.ndarray | None, seam_cost: float, colour_scale: float):
         self.view = candidates.view
+        self.K = self.view.shape[1]
+        self._view_cols = [np.ascontiguousarray(self.view[:, k]) for k in range(self.K)]
         score = candidates.score.astype(np.float64)
         self.data = np.where(self.view >= 0, score[:, :1] - score, np.inf)  # (F, K)
+        self._data_flat = np.ascontiguousarray(self.data).ravel()  # row f K + k
         self.pairs = pairs
+        self._f = np.ascontiguousarray(pairs[:, 0])
+        self._g = np.ascontiguousarray(pairs[:, 1])
         self.weight = seam_cost * edge_px  # (E,)
         self.colour = face_colour  # (F, K, 3) levelled face means per candidate, or None
-        # (F K, 3) float64 rows: a face's colour in its candidate column k is row f K + k.
-        self._colour_rows = None if face_colour is None else \
-            np.asarray(face_colour, dtype=np.float64).reshape(-1, 3)
+        # Per channel (F K,) float64: a face's colour in its candidate column k is entry f K + k.
+        self._channels = None if face_colour is None else tuple(
+            np.ascontiguousarray(np.asarray(face_colour[:, :, c], dtype=np.float64)).ravel() for c in range(3))
         self.colour_scale = colour_scale
 
     def column(self, faces: np.ndarray | None, label) -> np.ndarray:
         """(N,) int64 candidate column k with ``view[f, k] == label`` of faces (N,) (None: all),
         -1 where the photo is not a candidate; ``label`` one photo or one per face."""
-        view = self.view if faces is None else self.view[faces]
+        n = len(self.view) if faces is None else len(faces)
         label = np.asarray(label)
-        out = np.full(len(view), -1, dtype=np.int64)
+        out = np.full(n, -1, dtype=np.int64)
         # Candidates of a face are distinct photos: at most one column matches.
-        for k in range(view.shape[1] - 1, -1, -1):
-            out[view[:, k] == label] = k
+        for k in range(self.K - 1, -1, -1):
+            col = self._view_cols[k] if faces is None else self._view_cols[k][faces]
+            out[col == label] = k
         out[np.broadcast_to(label < 0, out.shape)] = -1
         return out
 
-    def colour_at(self, faces: np.ndarray, column: np.ndarray) -> np.ndarray:
-        """(N, 3) float64 colour of faces (N,) in their candidate ``column`` (N,) (NaN: -1)."""
-        out = self._colour_rows[faces * self.view.shape[1] + np.maximum(column, 0)]
-        out[column < 0] = np.nan
+    def colour_at(self, faces: np.ndarray, column: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Colour (three (N,) float64 channels) of faces (N,) in their candidate ``column`` (N,)
+        (NaN: -1)."""
+        index = faces * self.K + np.maximum(column, 0)
+        missing = column < 0
+        out = tuple(ch[index] for ch in self._channels)
+        for ch in out:
+            ch[missing] = np.nan
         return out
 
     def data_cost(self, faces: np.ndarray, label: np.ndarray) -> np.ndarray:
         """D_f(label_f) for faces (N,) and photos label (N,); inf where not a candidate."""
         k = self.column(faces, label)
-        return np.where(k >= 0, self.data[faces, np.maximum(k, 0)], np.inf)
+        return np.where(k >= 0, self._data_flat[faces * self.K + np.maximum(k, 0)], np.inf)
 
     def edge_colour(self, edges: np.ndarray, label: np.ndarray) -> np.ndarray:
         """(N, 3) colour photo ``label`` shows along edges ``edges``: the mean of the two faces'
         colours in that photo where known; NaN if neither is."""
-        f, g = self.pairs[edges, 0], self.pairs[edges, 1]
-        return _mean_known(self.colour_at(f, self.column(f, label)), self.colour_at(g, self.column(g, label)))
+        f, g = self._f[edges], self._g[edges]
+        return np.stack(_mean_known(self.colour_at(f, self.column(f, label)),
+                                    self.colour_at(g, self.column(g, label))), axis=1)
 
     def smooth_cost(self, edges: np.ndarray, la: np.ndarray, lb: np.ndarray) -> np.ndarray:
         """V_fg(la, lb) for edges (N,) with labels la of the first face, lb of the second."""
         if self.colour is None:
             return self.smooth_from_colours(edges, la != lb, None, None)
-        return self.smooth_from_colours(edges, la != lb, self.edge_colour(edges, la), self.edge_colour(edges, lb))
+        f, g = self._f[edges], self._g[edges]
+        ca = _mean_known(self.colour_at(f, self.column(f, la)), self.colour_at(g, self.column(g, la)))
+        cb = _mean_known(self.colour_at(f, self.column(f, lb)), self.colour_at(g, self.column(g, lb)))
+        return self.smooth_from_colours(edges, la != lb, ca, cb)
 
-    def smooth_from_colours(self, edges: np.ndarray, differ: np.ndarray, ca: np.ndarray | None,
-                            cb: np.ndarray | None) -> np.ndarray:
+    def smooth_from_colours(self, edges: np.ndarray, differ: np.ndarray, ca, cb) -> np.ndarray:
         """V_fg for edges (N,) whose two labels differ where ``differ`` (N,), from the colours
-        (N, 3) the two photos show along each edge (:meth:`edge_colour`; None without colours)."""
+        (channel triples of (N,)) the two photos show along each edge (None without colours)."""
         if self.colour is None:
             return np.where(differ, self.weight[edges], 0.0)
-        diff = np.abs(ca - cb)
-        d = np.maximum(np.maximum(diff[:, 0], diff[:, 1]), diff[:, 2])  # largest channel (NaN stays)
+        # Largest channel difference (NaN stays NaN).
+        d = np.maximum(np.maximum(np.abs(ca[0] - cb[0]), np.abs(ca[1] - cb[1])), np.abs(ca[2] - cb[2]))
         # Unknown colour (neither face seen at its samples): the middle of the range.
         d = np.where(np.isfinite(d), np.minimum(d / self.colour_scale, COLOUR_CAP), COLOUR_CAP / 2)
         return np.where(differ, self.weight[edges] * (1.0 + d), 0.0)
@@ -112,8 +130,9 @@ class _Energy:
     def total(self, label: np.ndarray) -> float:
         seen = label >= 0
         current = self.column(None, label)
-        d = self.data[seen, current[seen]].sum()
-        f, g = self.pairs[:, 0], self.pairs[:, 1]
+        s = np.flatnonzero(seen)
+        d = self._data_flat[s * self.K + current[s]].sum()
+        f, g = self._f, self._g
         e = np.flatnonzero(seen[f] & seen[g] & (label[f] != label[g]))  # edges of equal photos cost 0
         f, g = f[e], g[e]
         lf, lg = label[f], label[g]
@@ -127,38 +146,42 @@ class _Energy:
         return float(d + v.sum())
 
 
-def _mean_known(cf: np.ndarray, cg: np.ndarray) -> np.ndarray:
-    """Mean of two (N, 3) colours where both are known, the known one where one is, NaN else
-    (a colour is known or NaN in all three channels)."""
-    out = (cf + cg) / 2
-    only_g = np.isnan(cf[:, 0])
-    only_f = np.isnan(cg[:, 0])
-    out[only_g] = cg[only_g]
-    out[only_f] = cf[only_f]
-    return out
+def _mean_known(cf, cg):
+    """Mean of two colours (channel triples of (N,)) where both are known, the known one where
+    one is, NaN else (a colour is known or NaN in all three channels)."""
+    only_g = np.isnan(cf[0])
+    only_f = np.isnan(cg[0])
+    return tuple(np.where(only_f, a, np.where(only_g, b, (a + b) / 2)) for a, b in zip(cf, cg))
 
 
-def _expand(energy: _Energy, label: np.ndarray, alpha: int, free: np.ndarray | None = None) -> np.ndarray | None:
+def _expand(energy: _Energy, label: np.ndarray, alpha: int, free: np.ndarray | None = None,
+            current: np.ndarray | None = None, seen_edge: np.ndarray | None = None) -> np.ndarray | None:
     """One alpha-expansion move: the new labelling, or None if no face switches. With ``free``
-    (F,) bool only those faces may switch (the others keep their photo)."""
-    view, pairs = energy.view, energy.pairs
+    (F,) bool only those faces may switch (the others keep their photo). ``current`` (F,): the
+    candidate column of every face's label (energy.column(None, label)) and ``seen_edge`` (E,):
+    both faces of the edge seen, if the caller keeps them."""
     at_alpha = energy.column(None, alpha)  # candidate column of alpha and of the current photo
-    current = energy.column(None, label)
+    if current is None:
+        current = energy.column(None, label)
     var_mask = (at_alpha >= 0) & (label != alpha) & (label >= 0)
     if free is not None:
         var_mask &= free
     var = np.flatnonzero(var_mask)
     if len(var) == 0:
         return None
+    K = energy.K
     node = np.full(len(label), -1, dtype=np.int64)
     node[var] = np.arange(len(var))
-    cost0 = np.where(current[var] >= 0, energy.data[var, np.maximum(current[var], 0)], np.inf)  # keep
-    cost1 = energy.data[var, at_alpha[var]]  # switch to alpha
+    cur_var = current[var]
+    cost0 = np.where(cur_var >= 0, energy._data_flat[var * K + np.maximum(cur_var, 0)], np.inf)  # keep
+    cost1 = energy._data_flat[var * K + at_alpha[var]]  # switch to alpha
     # Edges with at least one variable end (both ends must be seen faces).
-    ok = (label[pairs[:, 0]] >= 0) & (label[pairs[:, 1]] >= 0)
-    vf, vg = var_mask[pairs[:, 0]], var_mask[pairs[:, 1]]
-    edges = np.flatnonzero(ok & (vf | vg))
-    f, h = pairs[edges, 0], pairs[edges, 1]
+    pf, ph = energy._f, energy._g
+    if seen_edge is None:
+        seen_edge = (label[pf] >= 0) & (label[ph] >= 0)
+    vf, vg = var_mask[pf], var_mask[ph]
+    edges = np.flatnonzero(seen_edge & (vf | vg))
+    f, h = pf[edges], ph[edges]
     lf, lh = label[f], label[h]
     # The three seam costs every such edge can take, V(lf, lh), V(lf, alpha) and V(alpha, lh),
     # from the colours photos lf, lh and alpha show along the edge, each looked up once.
@@ -171,10 +194,11 @@ def _expand(energy: _Energy, label: np.ndarray, alpha: int, free: np.ndarray | N
     A = energy.smooth_from_colours(edges, lf != lh, c_f, c_h)
     B = energy.smooth_from_colours(edges, lf != alpha, c_f, c_a)
     C = energy.smooth_from_colours(edges, lh != alpha, c_a, c_h)
-    one = vf[edges] ^ vg[edges]
+    vfe, vge = vf[edges], vg[edges]
+    one = vfe ^ vge
     # One variable end: a unary term of that face.
     if one.any():
-        f_is_var = vf[edges[one]]
+        f_is_var = vfe[one]
         v_face = np.where(f_is_var, f[one], h[one])
         np.add.at(cost0, node[v_face], A[one])
         np.add.at(cost1, node[v_face], np.where(f_is_var, C[one], B[one]))
@@ -298,13 +322,18 @@ def _expansions(energy: _Energy, label: np.ndarray, max_cycles: int, free: np.nd
     """Alpha-expansion moves for every photo, repeated until none changes a label (or max_cycles)."""
     photos = np.unique(energy.view[energy.view >= 0]).tolist()
     label = label.copy()
+    current = energy.column(None, label)
+    # Seen faces stay seen (a move only switches seen faces), so the edges between two stay too.
+    seen_edge = (label[energy._f] >= 0) & (label[energy._g] >= 0)
     for cycle in range(max_cycles):
         changed = 0
         for alpha in photos:
             # An exact min cut never raises E (keeping every label is one of the cuts).
-            new = _expand(energy, label, int(alpha), free)
+            new = _expand(energy, label, int(alpha), free, current, seen_edge)
             if new is not None:
-                changed += int((new != label).sum())
+                switched = np.flatnonzero(new != label)
+                changed += len(switched)
+                current[switched] = energy.column(switched, int(alpha))
                 label = new
         log.debug("graph cut cycle %d: %d switches", cycle + 1, changed)
         if changed == 0:
