@@ -229,6 +229,13 @@ def _expand(energy: _Energy, label: np.ndarray, alpha: int, free: np.ndarray | N
 COARSE_MIN_FACES = 20_000  # from this many faces on, the graph is cut over patches first
 PATCH_FACES = 16  # about this many faces per patch
 BAND_RINGS = 3  # the face-level pass frees faces this many rings around the patch-level seams
+# The patch pass runs only where the per-face best is speckled: at least this share of the edges
+# between seen faces has two different best photos. Where the best photos already form large
+# regions the patches' start loses to them (measured: 1M-face vase, 0.7 % of edges, patch start
+# 1.283e5 against 1.268e5 for the per-face best; 112k-face object, 1.9 %: 3.65e4 against 3.74e4;
+# 400k-face relief, 20 %: 1.75e5 against 8.52e5), and the band around the best's own seams gives
+# the same labels for a fraction of the time (1M faces: 0.45 s instead of 3.1 s).
+COARSE_MIN_SEAM_SHARE = 0.01
 
 
 def graphcut_labels(vertices: np.ndarray, faces: np.ndarray, candidates: ViewCandidates, *,
@@ -241,7 +248,9 @@ def graphcut_labels(vertices: np.ndarray, faces: np.ndarray, candidates: ViewCan
     minimised over patches of about PATCH_FACES faces (superfaces.py), each face takes its
     patch's photo where that photo sees it (else its best photo), and the face-level moves then
     free only the faces within BAND_RINGS rings of a seam or of such a face. The result's energy
-    is never above the per-face best's (the better of the two starts is kept).
+    is never above the per-face best's (the better of the two starts is kept). Where the per-face
+    best has seams on less than COARSE_MIN_SEAM_SHARE of the edges, the patch pass is left out
+    and the face-level moves free the faces within BAND_RINGS rings of the best's seams.
 
     Args:
         vertices: (V, 3); faces: (F, 3); candidates: from select_views (rejected photos removed).
@@ -264,7 +273,19 @@ def graphcut_labels(vertices: np.ndarray, faces: np.ndarray, candidates: ViewCan
     best = candidates.view[:, 0].astype(np.int32).copy()
     e0 = energy.total(best)
     label, free = best, None
-    if len(faces) >= coarse_min_faces:
+    seen_edge = (best[pairs[:, 0]] >= 0) & (best[pairs[:, 1]] >= 0)
+    seam_share = float((seen_edge & (best[pairs[:, 0]] != best[pairs[:, 1]])).sum()) / max(int(seen_edge.sum()), 1)
+    if len(faces) >= coarse_min_faces and seam_share < COARSE_MIN_SEAM_SHARE:
+        # Large regions already: the face-level moves around the per-face best's own seams.
+        free = best < 0
+        differ = best[pairs[:, 0]] != best[pairs[:, 1]]
+        free[pairs[differ].ravel()] = True
+        for _ in range(BAND_RINGS):
+            grow = free[pairs[:, 0]] != free[pairs[:, 1]]
+            free[pairs[grow].ravel()] = True
+        log.debug("graph cut: %.2g%% of the edges between seen faces on a seam of the per-face best: %d of %d "
+                  "faces free at face level, no patch pass", 100 * seam_share, int(free.sum()), len(faces))
+    elif len(faces) >= coarse_min_faces:
         patch = patch_faces(vertices, faces, pairs, PATCH_FACES)
         coarse = build_superfaces(patch, candidates, face_colour, pairs, edge_px)
         c_energy = _Energy(coarse.candidates, coarse.pairs, coarse.edge_px, coarse.colour, seam_cost, colour_scale)
