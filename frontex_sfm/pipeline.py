@@ -76,10 +76,8 @@ def texture(scene: Scene, options: TextureOptions | None = None, **overrides) ->
             log.warning("mesh: %d non-manifold edges (textured anyway)", summary["non_manifold_edges"])
     with timer.stage("visibility"):
         depth_renderer = DepthRenderer(vertices, faces)
-        depth_maps = render_depth_maps(
-            vertices, faces, views, options.visibility_resolution, threads=options.threads,
-            progress=lambda i, view: log.info("  depth map %d/%d: %s", i + 1, len(views), view.name),
-            renderer=depth_renderer)
+        depth_maps = render_depth_maps(vertices, faces, views, options.visibility_resolution,
+                                       threads=options.threads, renderer=depth_renderer)
     with timer.stage("view selection"):
         candidates = select_views(views, depth_maps, vertices, faces, normals, areas,
                                   score=options.score, min_angle_cos=options.min_angle_cos,

@@ -19,7 +19,7 @@ import numpy as np
 
 from .. import photos
 from ..cameras.view import View
-from ..progress import log
+from ..progress import Progress, log
 from .parallel import thread_map
 from .sampling import build_pyramid, sample_trilinear
 from .view_selection import ViewCandidates
@@ -170,9 +170,12 @@ def sample_face_colours(views: list[View], depth_maps: list[DepthMap], vertices:
 
     # Photos are read and sampled on threads (decoding and remapping release the GIL), at most
     # a few in memory at once; their samples are stored in photo order.
-    for v, result in enumerate(thread_map(sample_photo, range(len(views)), threads)):
-        if result is not None:
-            rows, ks, values = result
-            colour[rows, ks] = values
-            log.debug("face colours: %s, %d samples", views[v].name, len(rows))
+    with Progress(len(views), "photos sampled", "photo") as bar:
+        for v, result in enumerate(thread_map(sample_photo, range(len(views)), threads)):
+            n = 0
+            if result is not None:
+                rows, ks, values = result
+                colour[rows, ks] = values
+                n = len(rows)
+            bar.step("  colour samples %d/%d: %s, %d samples", v + 1, len(views), views[v].name, n)
     return FaceColours(face=face, colour=colour, n_faces=len(faces))

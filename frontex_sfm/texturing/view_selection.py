@@ -27,7 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..cameras.view import View, cam_to_img, project_points
-from ..progress import log
+from ..progress import Progress
 from .parallel import thread_map
 from .visibility import DepthMap, points_visible
 
@@ -191,22 +191,30 @@ def select_views(
                            score=score, min_angle_cos=min_angle_cos, depth_tolerance=depth_tolerance,
                            geometry=geometry)
 
-    for index, (view, (s, ppu)) in enumerate(zip(views, thread_map(score_one, zip(views, depth_maps), threads))):
-        log.debug("view selection: %s scores %d faces", view.name, int((s > 0).sum()))
-        rows = np.flatnonzero(s > top_s[-1])
-        if len(rows) == 0:
-            continue
-        x, xv, xp = s[rows], np.full(len(rows), index, dtype=np.int32), ppu[rows]
-        placed = np.zeros(len(rows), dtype=bool)
-        for j in range(k):
-            # The new photo goes before the first column it beats strictly (ties keep the earlier
-            # photo: deterministic); every column after it moves down one.
-            old, old_v, old_p = top_s[j][rows], top_v[j][rows], top_p[j][rows]
-            up = placed | (x > old)
-            placed = up
-            top_s[j][rows], x = np.where(up, x, old), np.where(up, old, x)
-            top_v[j][rows], xv = np.where(up, xv, old_v), np.where(up, old_v, xv)
-            top_p[j][rows], xp = np.where(up, xp, old_p), np.where(up, old_p, xp)
+    with Progress(len(views), "photos scored", "photo") as bar:
+        for index, (view, (s, ppu)) in enumerate(zip(views, thread_map(score_one, zip(views, depth_maps), threads))):
+            bar.step("  view selection %d/%d: %s", index + 1, len(views), view.name)
+            _insert(top_s, top_v, top_p, index, s, ppu)
     top_view, top_score, top_ppu = (np.stack(t, axis=1) for t in (top_v, top_s, top_p))
     top_view[top_score <= 0] = -1
     return ViewCandidates(view=top_view, score=top_score, pixels_per_unit=top_ppu)
+
+
+def _insert(top_s: list[np.ndarray], top_v: list[np.ndarray], top_p: list[np.ndarray], index: int,
+            s: np.ndarray, ppu: np.ndarray) -> None:
+    """Insert photo ``index``'s scores s (F,) and ppu (F,) into the K columns (best first) of
+    the best scores, photos and pixels per unit so far (in place)."""
+    rows = np.flatnonzero(s > top_s[-1])
+    if len(rows) == 0:
+        return
+    x, xv, xp = s[rows], np.full(len(rows), index, dtype=np.int32), ppu[rows]
+    placed = np.zeros(len(rows), dtype=bool)
+    for j in range(len(top_s)):
+        # The new photo goes before the first column it beats strictly (ties keep the earlier
+        # photo: deterministic); every column after it moves down one.
+        old, old_v, old_p = top_s[j][rows], top_v[j][rows], top_p[j][rows]
+        up = placed | (x > old)
+        placed = up
+        top_s[j][rows], x = np.where(up, x, old), np.where(up, old, x)
+        top_v[j][rows], xv = np.where(up, xv, old_v), np.where(up, old_v, xv)
+        top_p[j][rows], xp = np.where(up, xp, old_p), np.where(up, old_p, xp)

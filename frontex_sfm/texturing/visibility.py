@@ -23,6 +23,7 @@ import cv2
 import numpy as np
 
 from ..cameras.view import View, cam_to_img, world_to_cam
+from ..progress import Progress
 from .parallel import thread_map
 from .zbuffer import ZBuffer
 
@@ -53,17 +54,25 @@ class RayCaster:
         TriangleMesh(scene=self._scene, vertices=local.astype(np.float32), indices=faces.astype(np.int32))
         # embreex builds the BVH on the first query: build it here, before any thread may query.
         self._scene.run(np.zeros((1, 3), np.float32), np.ones((1, 3), np.float32))
-        tri = local[faces]
-        self._v0 = tri[:, 0]
-        self._n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+        self._local, self._faces = local, faces
+        self._planes: tuple[np.ndarray, np.ndarray] | None = None
+
+    def _hit_planes(self) -> tuple[np.ndarray, np.ndarray]:
+        """(F, 3) first corner and (F, 3) unnormalised normal of every face (centred frame), for
+        :meth:`first_hit`'s float64 distances; made on its first call (depth maps need neither)."""
+        if self._planes is None:
+            tri = self._local[self._faces]
+            self._planes = (tri[:, 0], np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]))
+        return self._planes
 
     def depth_along(self, origin: np.ndarray, directions: np.ndarray) -> np.ndarray:
         """Ray parameter (N,) float32 of the first hit (inf for none) along ``origin + s *
         direction`` (one (3,) origin, (N, 3) directions), as Embree returns it (float32, enough
         for the visibility test's tolerance; no recomputation on the hit face)."""
         directions = np.ascontiguousarray(directions, dtype=np.float32).reshape(-1, 3)
-        origins = np.ascontiguousarray(np.broadcast_to(np.asarray(origin, dtype=np.float64) - self.offset,
-                                                       directions.shape), dtype=np.float32)
+        # One origin for all rays: a (N, 3) view of one row (stride 0), not N copies of it.
+        row = (np.asarray(origin, dtype=np.float64) - self.offset).astype(np.float32).reshape(1, 3)
+        origins = np.lib.stride_tricks.as_strided(row, shape=directions.shape, strides=(0, row.strides[1]))
         s = np.asarray(self._scene.run(origins, directions, query="DISTANCE"), dtype=np.float32)
         s[s >= np.float32(1e37)] = np.inf  # embreex's "no hit": the initial tfar stays
         return s
@@ -82,8 +91,9 @@ class RayCaster:
         s = np.full(len(directions), np.inf)
         hit = np.flatnonzero(face >= 0)
         if len(hit):
-            n = self._n[face[hit]]
-            num = np.einsum("ij,ij->i", n, self._v0[face[hit]] - origins[hit])
+            v0, normal = self._hit_planes()
+            n = normal[face[hit]]
+            num = np.einsum("ij,ij->i", n, v0[face[hit]] - origins[hit])
             den = np.einsum("ij,ij->i", n, directions[hit])
             with np.errstate(divide="ignore", invalid="ignore"):
                 s[hit] = np.where(np.abs(den) > 0, num / den, np.inf)
@@ -115,19 +125,22 @@ def render_depth(caster: RayCaster, view: View, max_side: int = 1024) -> DepthMa
     """Ray cast the depth map of one photo through its full camera model."""
     h, w = buffer_shape(view, max_side)
     scale = np.array([view.width / w, view.height / h])
-    if view.is_pinhole:  # K^-1 [u v 1], separable over the pixel grid
-        K = view.K
+    if view.is_pinhole:  # K^-1 [u v 1], separable over the pixel grid: R^T (x, y, 1) = x R0 + y R1 + R2
+        K, R = view.K, view.R
         x = ((np.arange(w) + 0.5) * scale[0] - K[0, 2]) / K[0, 0]
         y = ((np.arange(h) + 0.5) * scale[1] - K[1, 2]) / K[1, 1]
-        normalized = np.stack([np.tile(x, h), np.repeat(y, w)], axis=1)
-    else:
-        cols, rows = np.meshgrid(np.arange(w) + 0.5, np.arange(h) + 0.5)
-        pixels = np.stack([cols.ravel() * scale[0], rows.ravel() * scale[1]], axis=1)
-        normalized = np.asarray(view.camera.cam_from_img(pixels), dtype=np.float64).reshape(-1, 2)
+        # Direction R^T (x, y, 1) has camera-frame z = 1, so the hit parameter is the depth z.
+        dirs = np.empty((h, w, 3), dtype=np.float32)
+        row = x[:, None] * R[0]  # (w, 3)
+        for i in range(h):  # one row of w directions at a time: float64 sums, stored as float32
+            np.add(row, y[i] * R[1] + R[2], out=dirs[i], casting="same_kind")
+        depth = caster.depth_along(view.center, dirs.reshape(-1, 3))
+        return _depth_map(depth.reshape(h, w), scale)
+    cols, rows = np.meshgrid(np.arange(w) + 0.5, np.arange(h) + 0.5)
+    pixels = np.stack([cols.ravel() * scale[0], rows.ravel() * scale[1]], axis=1)
+    normalized = np.asarray(view.camera.cam_from_img(pixels), dtype=np.float64).reshape(-1, 2)
     valid = np.isfinite(normalized).all(axis=1)
-    # Direction R^T (x, y, 1) has camera-frame z = 1, so the hit parameter is the depth z.
-    dirs_cam = np.concatenate([normalized, np.ones((len(normalized), 1))], axis=1)[valid]
-    dirs = dirs_cam @ view.R
+    dirs = np.concatenate([normalized, np.ones((len(normalized), 1))], axis=1)[valid] @ view.R
     depth = np.full(h * w, np.inf, dtype=np.float32)
     depth[valid] = caster.depth_along(view.center, dirs)
     return _depth_map(depth.reshape(h, w), scale)
@@ -203,17 +216,21 @@ class DepthRenderer:
 def render_depth_maps(vertices: np.ndarray, faces: np.ndarray, views: list[View], max_side: int = 1024,
                       threads: int | None = None, progress=None,
                       renderer: DepthRenderer | None = None) -> list[DepthMap]:
-    """The depth maps of all photos, ``threads`` at a time (None: all cores), in photo order.
-    ``progress(i, view)`` is called once per photo, in order, as its map is done. ``renderer``:
-    a DepthRenderer of the same mesh to use (and keep, with its trees), else one is made."""
+    """The depth maps of all photos, ``threads`` at a time (None: all cores), in photo order,
+    each reported as done through :class:`frontex_sfm.progress.Progress` (a bar on a terminal,
+    a line per photo otherwise). ``progress(i, view)``, if given, is also called once per photo,
+    in order. ``renderer``: a DepthRenderer of the same mesh to use (and keep, with its trees),
+    else one is made."""
     renderer = renderer if renderer is not None else DepthRenderer(vertices, faces)
     renderer.prepare(views, max_side)
     maps = []
-    for i, (view, depth_map) in enumerate(zip(views, thread_map(lambda v: renderer.render(v, max_side), views,
-                                                                 threads))):
-        maps.append(depth_map)
-        if progress is not None:
-            progress(i, view)
+    with Progress(len(views), "depth maps", "photo") as bar:
+        for i, (view, depth_map) in enumerate(zip(views, thread_map(lambda v: renderer.render(v, max_side), views,
+                                                                     threads))):
+            maps.append(depth_map)
+            bar.step("  depth map %d/%d: %s", i + 1, len(views), view.name)
+            if progress is not None:
+                progress(i, view)
     return maps
 
 
