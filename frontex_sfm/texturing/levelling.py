@@ -64,9 +64,17 @@ class ColourCorrection:
     def apply_candidates(self, colour: np.ndarray, view: np.ndarray) -> np.ndarray:
         """Level (S, K, 3) samples whose photo is ``view`` (S, K) (-1: left as is, NaN stays NaN)."""
         out = colour.copy()
-        for v in np.unique(view[view >= 0]).tolist():
-            sel = view == v
-            out[sel] = self.apply(v, colour[sel])
+        flat, rows = view.ravel(), colour.reshape(-1, colour.shape[-1])
+        levelled = out.reshape(rows.shape)
+        # The entries of every photo by one stable sort of their small photo indices (a radix
+        # sort for 16-bit keys), instead of a pass over all entries per photo.
+        key = flat.astype(np.int16) if len(self.values) < 2**15 else flat
+        order = np.argsort(key, kind="stable")
+        bounds = np.searchsorted(key[order], np.arange(len(self.values) + 1))
+        for v in range(len(self.values)):
+            entries = order[bounds[v]:bounds[v + 1]]
+            if len(entries):
+                levelled[entries] = self.apply(v, rows[entries])
         return out
 
     def gain_offset(self) -> tuple[np.ndarray, np.ndarray]:
