@@ -94,3 +94,42 @@ def test_coarse_to_fine_energy_is_close_to_face_level(seed):
     assert e_coarse <= e_best
     assert e_coarse <= 1.03 * e_exact
     assert e_exact < 0.8 * e_best  # the problem has seams worth removing
+
+
+def test_large_regions_skip_the_patch_pass_and_stay_close_to_face_level(monkeypatch):
+    """A per-face best that is already large regions (seams on < 1 % of the edges): no patch
+    pass (superfaces are not built), and the band around the best's seams gets within a few
+    percent of the face-level alpha-expansion's energy."""
+    import frontex_sfm.texturing.labelling as lb
+
+    vertices, faces = _grid(200)
+    rng = np.random.default_rng(5)
+    centroid = vertices[faces].mean(axis=1)
+    u = centroid[:, 0] / 200
+    centres = np.array([0.25, 0.75])
+    # Two photos, one straight border between their halves, faint noise: speckle only there.
+    score = 4.0 - 4.0 * np.abs(u[:, None] - centres[None, :]) + rng.normal(0, 0.03, (len(faces), 2))
+    score = np.where(score > 0.05, score, 0.0)
+    order = np.argsort(-score, axis=1, kind="stable")
+    view = np.where(np.take_along_axis(score, order, 1) > 0, order, -1).astype(np.int32)
+    cand = ViewCandidates(view=view, score=np.take_along_axis(score, order, 1).astype(np.float32),
+                          pixels_per_unit=np.full(view.shape, 1.5, np.float32))
+    base = rng.uniform(40, 200, (2, 3))
+    colour = (base[np.maximum(view, 0)] + rng.normal(0, 2.0, view.shape + (3,))).astype(np.float32)
+    colour[view < 0] = np.nan
+    pairs, length = shared_edges(vertices, faces)
+    best = cand.view[:, 0]
+    ok = (best[pairs[:, 0]] >= 0) & (best[pairs[:, 1]] >= 0)
+    share = (ok & (best[pairs[:, 0]] != best[pairs[:, 1]])).sum() / ok.sum()
+    assert 0 < share < lb.COARSE_MIN_SEAM_SHARE
+    kw = dict(seam_cost=2.0, face_colour=colour, pairs=pairs, edge_length=length)
+    exact = graphcut_labels(vertices, faces, cand, coarse_min_faces=10**9, **kw)
+    monkeypatch.setattr(lb, "build_superfaces", lambda *a, **k: pytest.fail("patch pass on large regions"))
+    banded = graphcut_labels(vertices, faces, cand, coarse_min_faces=1000, **kw)
+    energy = _Energy(cand, pairs, length * 1.5, colour, 2.0, 10.0)
+    e_best, e_exact, e_band = energy.total(best), energy.total(exact), energy.total(banded)
+    assert all(banded[f] in cand.view[f][cand.view[f] >= 0] for f in range(len(faces)))
+    assert e_band <= e_best
+    assert e_band <= 1.03 * e_exact
+    print(f"seam share {share:.4f}: per-face best {e_best:.1f}, face level {e_exact:.1f}, band {e_band:.1f}")
+    assert e_exact < 0.99 * e_best  # the speckle was worth removing

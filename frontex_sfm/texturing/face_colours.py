@@ -150,7 +150,8 @@ def sample_face_colours(views: list[View], depth_maps: list[DepthMap], vertices:
     radius = np.maximum(blur_px * factors.max() / np.maximum(ppu_min, 1e-12), 0.5 * spacing)
     # The (sample, candidate) entries of every photo, by one sort instead of a pass per photo.
     flat = cand.ravel()
-    order = np.argsort(flat, kind="stable")
+    # (16-bit keys sort by radix: several times faster than a merge sort of 32-bit ones.)
+    order = np.argsort(flat.astype(np.int16) if len(views) < 2**15 else flat, kind="stable")
     bounds = np.searchsorted(flat[order], np.arange(len(views) + 1))
 
     def sample_photo(v: int):
