@@ -10,11 +10,30 @@ from __future__ import annotations
 import contextlib
 import io
 import shutil
+import tempfile
 from pathlib import Path
 
 import pytest
+from hypothesis import settings
 
-PHOTO_W, PHOTO_H, N_VIEWS = 320, 240, 5
+# Tests write only under tmp_path: hypothesis would keep its example database and caches in
+# the working copy (.hypothesis/); without a database, every run draws fresh examples.
+settings.register_profile("frontex", database=None)
+settings.load_profile("frontex")
+
+
+def pytest_configure(config):
+    # Before collection: @given collects the test modules' constants into the home folder.
+    from hypothesis.configuration import set_hypothesis_home_dir
+
+    config._frontex_hypothesis_home = tempfile.mkdtemp(prefix="frontex-hypothesis-")
+    set_hypothesis_home_dir(config._frontex_hypothesis_home)
+
+
+def pytest_unconfigure(config):
+    home = getattr(config, "_frontex_hypothesis_home", None)
+    if home:
+        shutil.rmtree(home, ignore_errors=True)
 
 
 @pytest.fixture(scope="session")
