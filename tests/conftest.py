@@ -36,6 +36,9 @@ def pytest_unconfigure(config):
         shutil.rmtree(home, ignore_errors=True)
 
 
+PHOTO_W, PHOTO_H, N_VIEWS = 320, 240, 5
+
+
 @pytest.fixture(scope="session")
 def pinhole_ws(tmp_path_factory):
     """(scene, root): PINHOLE cameras, COLMAP's sparse layout (root/sparse/0, root/images/*.png,
