@@ -119,7 +119,7 @@ class ModelRenderer:
             todo = np.flatnonzero(~seen_by_any & (cand[:, k] >= 0))
             for v in np.unique(cand[todo, k]).tolist():
                 sel = todo[cand[todo, k] == v]
-                vis, _ = points_visible(views[v], maps[v], points[hit[sel]], self.evidence.depth_tolerance)
+                vis, _ = points_visible(views[v], maps[v], points[hit[sel]], self.evidence.depth_tolerance, slope=True)
                 seen_by_any[sel[vis]] = True
         texel_unseen = np.zeros(face.shape, dtype=bool)
         texel_unseen[hit] = ~seen_by_any & (cand[:, 0] >= 0)

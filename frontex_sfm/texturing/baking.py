@@ -371,7 +371,7 @@ class _Baker:
             self._edges[v] = edge_distance(view, dm, self.min_angle_cos).ravel()
         dist = self._edges[v]
         h, w = dm.depth.shape
-        near = dm.near.ravel()
+        near = (dm.reach if dm.reach is not None else dm.near).ravel()
         inv_sx, inv_sy = np.float32(1.0 / dm.scale[0]), np.float32(1.0 / dm.scale[1])
         keep_z = np.float32(1.0 - self.depth_tolerance)
         face_ids = np.flatnonzero(self.candidates.view[:, rank] == v)

@@ -9,7 +9,14 @@ distortion the rays are cast with Embree (embreex). A 3D point is seen
 by the photo when it projects inside the image, lies in front of the camera, and nothing in the
 depth map's 3x3 neighbourhood of its pixel is nearer than ``(1 - depth_tolerance)`` times its
 depth. The 3x3 minimum keeps points just behind an occluder's silhouette from counting as seen
-(their photo pixels mix in the occluder). Depth is the camera-frame z (not the ray length).
+(their photo pixels mix in the occluder). Baking's per-texel test (and the report's marks) also
+allow for the surface's own slope (``DepthMap.reach``): a surface seen obliquely changes its
+depth from pixel to pixel by ``delta tan(theta)`` of its depth (``delta`` the buffer pixel's
+angle, ``theta`` the angle from the ray: 1.2 % at 75 degrees in a 320-pixel photo), so its own
+neighbours would hide it: roofs seen from the street came out as stripes of seen and hidden
+texels, filled as a smear. The samples of view selection and levelling keep the strict test:
+with the allowance, the few points it lets through just behind a crease (and the blurred samples
+of grazing views) biased the levelling of a whole roof towards the sky. Depth is the camera-frame z (not the ray length).
 Points are tested one by one (texels, face samples), so half a facade hidden behind a pillar is
 hidden while its other half is not.
 """
@@ -107,12 +114,15 @@ class DepthMap:
     Attributes:
         depth: (h, w) float32 camera-frame z of the first hit per buffer pixel, inf where none.
         near: (h, w) float32 3x3 minimum of depth (what the visibility test compares against).
+        reach: (h, w) float32 ``near`` plus SLOPE_REACH times the surface's own depth change
+            per pixel there (what baking's per-texel test compares against, module docstring).
         scale: (2,) full-resolution pixels per buffer pixel along u and v.
     """
 
     depth: np.ndarray
     near: np.ndarray
     scale: np.ndarray
+    reach: np.ndarray | None = None
 
 
 def buffer_shape(view: View, max_side: int) -> tuple[int, int]:
@@ -135,7 +145,7 @@ def render_depth(caster: RayCaster, view: View, max_side: int = 1024) -> DepthMa
         for i in range(h):  # one row of w directions at a time: float64 sums, stored as float32
             np.add(row, y[i] * R[1] + R[2], out=dirs[i], casting="same_kind")
         depth = caster.depth_along(view.center, dirs.reshape(-1, 3))
-        return _depth_map(depth.reshape(h, w), scale)
+        return _depth_map(depth.reshape(h, w), scale, view)
     cols, rows = np.meshgrid(np.arange(w) + 0.5, np.arange(h) + 0.5)
     pixels = np.stack([cols.ravel() * scale[0], rows.ravel() * scale[1]], axis=1)
     normalized = np.asarray(view.camera.cam_from_img(pixels), dtype=np.float64).reshape(-1, 2)
@@ -143,12 +153,47 @@ def render_depth(caster: RayCaster, view: View, max_side: int = 1024) -> DepthMa
     dirs = np.concatenate([normalized, np.ones((len(normalized), 1))], axis=1)[valid] @ view.R
     depth = np.full(h * w, np.inf, dtype=np.float32)
     depth[valid] = caster.depth_along(view.center, dirs)
-    return _depth_map(depth.reshape(h, w), scale)
+    return _depth_map(depth.reshape(h, w), scale, view)
 
 
-def _depth_map(depth: np.ndarray, scale: np.ndarray) -> DepthMap:
+#: Pixels of the surface's own slope a point may lie behind the 3x3 minimum: the window's far
+#: corner is sqrt(2) pixels from the centre and the point anywhere in its pixel (0.71 more).
+SLOPE_REACH = 2.5
+#: Steepest surface whose slope is allowed for, as tan(angle from the ray): 85 degrees. It bounds
+#: what a one-pixel-wide occluder (whose one-sided differences are both steps) can let through.
+MAX_SLOPE_TAN = 11.4
+
+
+def surface_slope(depth: np.ndarray, pixel_angle: float) -> np.ndarray:
+    """(h, w) float32 the depth change per buffer pixel of the surface at each pixel: per axis
+    the smaller of the two one-sided differences (at a depth step, the side that continues the
+    surface), their norm, at most ``MAX_SLOPE_TAN * pixel_angle`` times the depth; 0 where no
+    surface is hit. ``pixel_angle``: radians per buffer pixel."""
+    d = depth.astype(np.float32, copy=False)
+    with np.errstate(invalid="ignore"):
+        g2 = np.zeros(d.shape, dtype=np.float32)
+        for axis in (0, 1):
+            step = np.abs(np.diff(d, axis=axis))  # inf next to background, nan between two
+            step[~np.isfinite(step)] = np.inf
+            pad = [(0, 0), (0, 0)]
+            pad[axis] = (1, 0)
+            before = np.pad(step, pad, constant_values=np.inf)
+            pad[axis] = (0, 1)
+            after = np.pad(step, pad, constant_values=np.inf)
+            g = np.minimum(before, after)
+            g[~np.isfinite(g)] = 0.0
+            g2 += g * g
+        slope = np.sqrt(g2)
+        np.minimum(slope, np.float32(MAX_SLOPE_TAN * pixel_angle) * d, out=slope, where=np.isfinite(d))
+    slope[~np.isfinite(d)] = 0.0
+    return slope
+
+
+def _depth_map(depth: np.ndarray, scale: np.ndarray, view: View) -> DepthMap:
     near = cv2.erode(depth, np.ones((3, 3), np.uint8), borderType=cv2.BORDER_REPLICATE)
-    return DepthMap(depth=depth, near=near, scale=scale)
+    pixel_angle = float(np.mean(scale)) / max(float(np.sqrt(view.K[0, 0] * view.K[1, 1])), 1e-12)
+    reach = near + np.float32(SLOPE_REACH) * surface_slope(depth, pixel_angle)
+    return DepthMap(depth=depth, near=near, scale=scale, reach=reach)
 
 
 RASTER_FACES_PER_PIXEL = 0.4  # rasterise while the mesh has at most this many faces per depth-map pixel
@@ -200,7 +245,7 @@ class DepthRenderer:
             scale = np.array([view.width / w, view.height / h])
             depth = self._zbuffer.depth(view.R, view.center, view.K, (h, w), scale)
             if depth is not None:
-                return _depth_map(depth, scale)
+                return _depth_map(depth, scale, view)
             # Many faces reach behind the camera (a camera inside the mesh): ray cast instead.
         return render_depth(self._ray_caster(), view, max_side)
 
@@ -241,6 +286,7 @@ def points_visible(
     depth_tolerance: float = 0.01,
     uv: np.ndarray | None = None,
     z: np.ndarray | None = None,
+    slope: bool = False,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Which of (N, 3) scene-frame points the photo sees (see module docstring).
 
@@ -248,6 +294,8 @@ def points_visible(
         uv: optional (N, 2) projections already computed (COLMAP pixel convention).
         z: optional (N,) camera-frame depths already computed (``points @ R[2] + t[2]``),
             with ``uv``.
+        slope: allow for the surface's own slope (``DepthMap.reach``), as baking does per texel;
+            the samples of view selection and levelling keep the stricter test.
 
     Returns:
         visible: (N,) bool.
@@ -267,6 +315,7 @@ def points_visible(
     if len(idx):
         col = np.clip((uv[idx, 0] / depth_map.scale[0]).astype(np.int64), 0, w - 1)
         row = np.clip((uv[idx, 1] / depth_map.scale[1]).astype(np.int64), 0, h - 1)
-        near = depth_map.near.ravel()[row * w + col]
+        limit = depth_map.reach if slope and depth_map.reach is not None else depth_map.near
+        near = limit.ravel()[row * w + col]
         visible[idx] = z[idx] * (1.0 - depth_tolerance) <= near
     return visible, uv
