@@ -1,6 +1,6 @@
 """Verdicts of ``frontex check`` on the survey scene of issue 10, with perturbed photos.
 
-    python benchmarks/bench_check_survey.py [--seeds 8]
+    python benchmarks/bench_check_survey.py [--seeds 8] [--rotation-noise-deg 0.02] [--centre-noise-m 0.01]
 
 The scene (``check.synthetic.make_survey_check_scene``): 10 photos of 1600 x 1200 around a
 building, three physical cameras (two with lens distortion), 6-18 marks per photo, 0.5 px click
@@ -8,7 +8,10 @@ noise, small COLMAP pose noise. Cases: unperturbed; 1 perturbed photo (focal +10
 (and principal point 60 px), the perturbed photos drawn per seed. Per case and seed it prints the photos
 flagged (suspicious or failed) against the perturbed ones, the good control points called
 outliers, the largest ratio of a good photo's RMS to its RMS in the unperturbed run, and the
-pooled ratio (sqrt of mean RMS^2 over the good photos, perturbed over unperturbed).
+pooled ratio (sqrt of mean RMS^2 over the good photos, perturbed over unperturbed). "deleted": the
+same figures for the unperturbed model with the perturbed photos deleted (what the good photos can
+get without the bad photos' marks), and the largest |ratio - 1| of a good photo's RMS in the
+perturbed run to its RMS with the bad photos deleted (0: the bad photos have no influence).
 """
 
 from __future__ import annotations
@@ -34,28 +37,48 @@ def cases(seed: int) -> dict[str, dict]:
     }
 
 
-def run(seed: int, case: dict):
-    scene = make_survey_check_scene(seed, **case)
+def run(seed: int, case: dict, noise: dict):
+    scene = make_survey_check_scene(seed, **case, **noise)
     return scene, check(scene.reconstruction, scene.correspondences())
+
+
+def run_deleted(seed: int, names: set[str], noise: dict):
+    """The check of the unperturbed model with the photos ``names`` deleted (model and marks)."""
+    import pycolmap
+
+    scene = make_survey_check_scene(seed, **noise)
+    rec = pycolmap.Reconstruction(scene.reconstruction)
+    for image in list(rec.images.values()):
+        if image.name in names:
+            rec.deregister_frame(image.frame_id)
+    control = scene.correspondences()
+    control.photos = [p for p in control.photos if p.name not in names]
+    return check(rec, control)
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, default=8)
+    parser.add_argument("--rotation-noise-deg", type=float, default=0.02,
+                        help="COLMAP pose noise, rotation per axis (the test's larger noise; the issue's: 0.005)")
+    parser.add_argument("--centre-noise-m", type=float, default=0.01,
+                        help="COLMAP pose noise, centre per axis (the test's larger noise; the issue's: 0.0025)")
     args = parser.parse_args()
+    noise = {"rotation_noise_deg": args.rotation_noise_deg, "centre_noise_m": args.centre_noise_m}
     cpu0, wall0 = resource.getrusage(resource.RUSAGE_SELF), time.perf_counter()
-    totals = {c: {"exact": 0, "extra": 0, "missed": 0, "outliers": 0, "ratio": [], "pooled": []}
+    totals = {c: {"exact": 0, "extra": 0, "missed": 0, "outliers": 0, "ratio": [], "pooled": [],
+                  "within": 0, "del_within": 0, "del_ratio": [], "vs_deleted": []}
               for c in cases(0)}
     for seed in range(args.seeds):
         try:
-            _, base = run(seed, {})
+            _, base = run(seed, {}, noise)
         except FrontexError as exc:
             print(f"seed {seed}: unperturbed check refused: {exc}")
             continue
         base_rms = {p.name: p.figures.get("rms_px") for p in base.photos}
         for cname, case in cases(seed).items():
             try:
-                scene, result = run(seed, case)
+                scene, result = run(seed, case, noise)
             except FrontexError as exc:
                 print(f"seed {seed} {cname}: refused: {str(exc)[:200]}")
                 continue
@@ -73,6 +96,14 @@ def main() -> None:
                     and base_rms.get(p.name)]
             t["pooled"].append(float(np.sqrt(np.mean([p.figures["rms_px"] ** 2 for p in good])
                                              / np.mean([base_rms[p.name] ** 2 for p in good]))))
+            rms = {p.name: p.figures["rms_px"] for p in good}
+            t["within"] += all(abs(rms[n] / base_rms[n] - 1.0) < 0.2 for n in rms)
+            if scene.faulty:
+                deleted = {p.name: p.figures["rms_px"] for p in run_deleted(seed, set(scene.faulty), noise).photos}
+                dev = [abs(deleted[n] / base_rms[n] - 1.0) for n in rms]
+                t["del_ratio"].append(max(dev))
+                t["del_within"] += max(dev) < 0.2
+                t["vs_deleted"].append(max(abs(rms[n] / deleted[n] - 1.0) for n in rms))
             verdicts = {p.name: p.verdict for p in result.photos}
             print(f"seed {seed} {cname:5s}: flagged {flagged} (perturbed {bad}); extra: "
                   f"{[(n, verdicts[n]) for n in sorted(set(flagged) - set(bad))]}; outliers {result.outliers}; "
@@ -82,7 +113,12 @@ def main() -> None:
               f"{t['extra']} good photos flagged, {t['missed']} perturbed missed, {t['outliers']} "
               f"good points called outliers; median of the max good-RMS ratio "
               f"{np.nanmedian(t['ratio']):.2f} (worst {np.nanmax(t['ratio']):.2f}); pooled ratio median "
-              f"{np.median(t['pooled']):.2f} (worst {max(t['pooled']):.2f})")
+              f"{np.median(t['pooled']):.2f} (worst {max(t['pooled']):.2f}); every good photo within "
+              f"20 % in {t['within']}/{len(t['ratio'])}")
+        if t["del_ratio"]:
+            print(f"       deleted instead: every good photo within 20 % in {t['del_within']}/"
+                  f"{len(t['del_ratio'])} (worst |ratio - 1| {max(t['del_ratio']):.2f}); perturbed vs "
+                  f"deleted: worst |ratio - 1| {max(t['vs_deleted']):.2g}")
     cpu1 = resource.getrusage(resource.RUSAGE_SELF)
     print(f"cpu {cpu1.ru_utime + cpu1.ru_stime - cpu0.ru_utime - cpu0.ru_stime:.1f} s, "
           f"wall {time.perf_counter() - wall0:.1f} s")

@@ -104,7 +104,7 @@ def test_bad_photos_do_not_spoil_the_good_ones(seed):
 @pytest.mark.parametrize("seed", SEEDS)
 def test_bad_photos_count_as_deleted_with_larger_pose_noise(seed):
     """Each good photo's RMS as if the bad photos were deleted from the model (within 1 %), and
-    pooled over the good photos within 20 % of the unperturbed run (worst over 40 scenes: 3 %)."""
+    pooled over the good photos within 20 % of the unperturbed run (over 40 scenes: 0.85-1.01)."""
     for name, r in _check_bad_photos(seed, POSE_NOISE).items():
         assert np.all(np.abs(r["vs_deleted"] - 1.0) < 0.01), (name, r["vs_deleted"])
         assert abs(r["pooled"] - 1.0) < 0.2, (name, r["pooled"])
