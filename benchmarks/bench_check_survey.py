@@ -44,16 +44,7 @@ def run(seed: int, case: dict, noise: dict):
 
 def run_deleted(seed: int, names: set[str], noise: dict):
     """The check of the unperturbed model with the photos ``names`` deleted (model and marks)."""
-    import pycolmap
-
-    scene = make_survey_check_scene(seed, **noise)
-    rec = pycolmap.Reconstruction(scene.reconstruction)
-    for image in list(rec.images.values()):
-        if image.name in names:
-            rec.deregister_frame(image.frame_id)
-    control = scene.correspondences()
-    control.photos = [p for p in control.photos if p.name not in names]
-    return check(rec, control)
+    return check(*make_survey_check_scene(seed, **noise).without_photos(names))
 
 
 def main() -> None:

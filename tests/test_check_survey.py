@@ -55,19 +55,6 @@ def _rms(result) -> dict[str, float]:
     return {p.name: p.figures["rms_px"] for p in result.photos}
 
 
-def _without(scene, names):
-    """The scene's model and control points with the photos ``names`` deleted."""
-    import pycolmap
-
-    rec = pycolmap.Reconstruction(scene.reconstruction)
-    for image_id, image in list(rec.images.items()):
-        if image.name in names:
-            rec.deregister_frame(image.frame_id)
-    control = scene.correspondences()
-    control.photos = [p for p in control.photos if p.name not in names]
-    return rec, control
-
-
 def _check_bad_photos(seed: int, noise: dict) -> dict[str, dict]:
     """Per case: the perturbed run's good photos' RMS over the unperturbed run's, and over the
     run with the bad photos deleted; asserts the verdicts and the outliers."""
@@ -82,7 +69,7 @@ def _check_bad_photos(seed: int, noise: dict) -> dict[str, dict]:
         assert flagged == sorted(scene.faulty) == sorted(result.failed), name
         assert result.outliers == [], name                    # no good point is an outlier
         assert result.excluded_photos == sorted(scene.faulty), name
-        deleted = check(*_without(clean, set(scene.faulty)))
+        deleted = check(*clean.without_photos(set(scene.faulty)))
         assert sorted(p.name for p in deleted.photos) == sorted(set(_rms(base)) - set(scene.faulty))
         rms, base_rms, del_rms = _rms(result), _rms(base), _rms(deleted)
         good = sorted(del_rms)

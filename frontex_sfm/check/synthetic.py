@@ -13,6 +13,7 @@ arbitrary frame a structure-from-motion run would pick.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pycolmap
@@ -20,6 +21,9 @@ from scipy.spatial.transform import Rotation
 
 from ..cameras.view import View, make_view, project_points
 from ..synthetic.scenes import look_at
+
+if TYPE_CHECKING:
+    from ..cameras.correspondences import Correspondences
 
 WIDTH, HEIGHT = 1600, 1200
 
@@ -60,6 +64,17 @@ class CheckScene:
                   for name, m in self.marks.items() if m]
         return Correspondences(points={k: v.copy() for k, v in self.points.items()}, photos=photos,
                                source=Path("synthetic control points"))
+
+    def without_photos(self, names) -> tuple[pycolmap.Reconstruction, Correspondences]:
+        """A copy of the COLMAP model with the photos ``names`` deleted (deregistered) and the
+        control points without their marks: the check's inputs as if they were never taken."""
+        rec = pycolmap.Reconstruction(self.reconstruction)
+        for image in list(rec.images.values()):
+            if image.name in names:
+                rec.deregister_frame(image.frame_id)
+        control = self.correspondences()
+        control.photos = [p for p in control.photos if p.name not in names]
+        return rec, control
 
     def control_yaml(self, decimals: int = 3) -> str:
         """The control points and marks as a control file (the YAML format of ``frontex calibrate``)."""
