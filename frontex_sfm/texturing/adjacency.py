@@ -14,8 +14,14 @@ def face_adjacency_edges(faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Pairs of faces that share an edge, (E, 2) as :func:`face_adjacency`, and the edge's two
     vertices (E, 2), lower index first."""
     faces = np.asarray(faces, dtype=np.int64)
-    corners = faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
-    lo, hi = corners.min(axis=1), corners.max(axis=1)
+    # Edge j of face f (corners j, j + 1) is entry 3 f + j, its ends as (F, 3) columns filled
+    # from 1-D corner columns (several times cheaper than a gather and min / max over rows).
+    lo, hi = np.empty((len(faces), 3), np.int64), np.empty((len(faces), 3), np.int64)
+    c0, c1, c2 = (np.ascontiguousarray(faces[:, k]) for k in range(3))
+    for j, (a, b) in enumerate(((c0, c1), (c1, c2), (c2, c0))):
+        np.minimum(a, b, out=lo[:, j])
+        np.maximum(a, b, out=hi[:, j])
+    lo, hi = lo.ravel(), hi.ravel()
     owner = np.repeat(np.arange(len(faces)), 3)
     n = int(faces.max()) + 1 if len(faces) else 1
     # One int64 key per edge: a stable argsort of it is the lexicographic order (lo, hi).

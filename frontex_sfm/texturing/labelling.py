@@ -42,7 +42,14 @@ def shared_edges(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, n
         pairs: (E, 2) int64 face indices; length: (E,) float64 scene units.
     """
     pairs, edge = face_adjacency_edges(faces)
-    length = np.linalg.norm(vertices[edge[:, 0]] - vertices[edge[:, 1]], axis=1)
+    # Per coordinate column (1-D gathers), summed in the order np.linalg.norm sums.
+    a, b = edge[:, 0], edge[:, 1]
+    d2 = np.zeros(len(edge))
+    for k in range(3):
+        col = np.ascontiguousarray(vertices[:, k])
+        d = col[a] - col[b]
+        d2 += d * d
+    length = np.sqrt(d2)
     return pairs.astype(np.int64), length
 
 

@@ -49,9 +49,14 @@ class SuperFaces:
 def patch_faces(vertices: np.ndarray, faces: np.ndarray, pairs: np.ndarray, target: int = 16) -> np.ndarray:
     """(F,) int64 patch index of every face (module docstring), patches numbered in order of
     their first face (deterministic)."""
-    tri = vertices[faces]
-    centroid = tri.mean(axis=1)
-    cross = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    # Corner coordinates as 1-D columns (gathers of contiguous columns, not of (F, 3, 3) rows);
+    # the same sums and products as the mean of the corners and np.cross.
+    p = [[np.ascontiguousarray(vertices[:, d])[faces[:, k]] for d in range(3)] for k in range(3)]
+    centroid = np.stack([(p[0][d] + p[1][d] + p[2][d]) / 3.0 for d in range(3)], axis=1)
+    e1 = [p[1][d] - p[0][d] for d in range(3)]
+    e2 = [p[2][d] - p[0][d] for d in range(3)]
+    cross = np.stack([e1[1] * e2[2] - e1[2] * e2[1], e1[2] * e2[0] - e1[0] * e2[2],
+                      e1[0] * e2[1] - e1[1] * e2[0]], axis=1)
     mean_area = max(0.5 * float(np.linalg.norm(cross, axis=1).mean()), 1e-300)
     side = np.sqrt(target * mean_area)
     cell = np.floor((centroid - centroid.min(axis=0)) / side).astype(np.int64)
@@ -92,7 +97,7 @@ def build_superfaces(patch: np.ndarray, candidates: ViewCandidates, face_colour:
     p_view[p_score <= 0] = -1
     colour = None
     if face_colour is not None:
-        c = face_colour[rows, ks].astype(np.float64)
+        c = face_colour.reshape(-1, 3)[rows * K + ks].astype(np.float64)  # (a flat gather: cheaper)
         known = np.isfinite(c[:, 0])
         n = np.bincount(inverse, weights=known, minlength=len(keys))
         mean = np.full((len(keys), 3), np.nan)

@@ -207,14 +207,22 @@ def _insert(top_s: list[np.ndarray], top_v: list[np.ndarray], top_p: list[np.nda
     rows = np.flatnonzero(s > top_s[-1])
     if len(rows) == 0:
         return
-    x, xv, xp = s[rows], np.full(len(rows), index, dtype=np.int32), ppu[rows]
-    placed = np.zeros(len(rows), dtype=bool)
-    for j in range(len(top_s)):
-        # The new photo goes before the first column it beats strictly (ties keep the earlier
-        # photo: deterministic); every column after it moves down one.
-        old, old_v, old_p = top_s[j][rows], top_v[j][rows], top_p[j][rows]
-        up = placed | (x > old)
-        placed = up
-        top_s[j][rows], x = np.where(up, x, old), np.where(up, old, x)
-        top_v[j][rows], xv = np.where(up, xv, old_v), np.where(up, old_v, xv)
-        top_p[j][rows], xp = np.where(up, xp, old_p), np.where(up, old_p, xp)
+    x = s[rows]
+    # The new photo goes before the first column it beats strictly (ties keep the earlier
+    # photo: deterministic); the columns are sorted best first, so that column is the number
+    # of columns at least as good. Only the entries after it move (down one), per position.
+    pos = np.zeros(len(rows), dtype=np.int8)
+    for col in top_s[:-1]:
+        pos += col[rows] >= x
+    K = len(top_s)
+    for p in range(K):
+        sel = np.flatnonzero(pos == p)
+        if len(sel) == 0:
+            continue
+        r = rows[sel]
+        for j in range(K - 1, p, -1):
+            for top in (top_s, top_v, top_p):
+                top[j][r] = top[j - 1][r]
+        top_s[p][r] = x[sel]
+        top_v[p][r] = index
+        top_p[p][r] = ppu[r]
