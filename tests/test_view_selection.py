@@ -69,3 +69,23 @@ def test_scores_prefer_near_frontal_views_and_drop_hidden_faces():
     assert (s[1][right] > s[0][right]).all()  # nearer: more pixels per face
     assert (s[0][right] > s[2][right]).all()  # frontal beats oblique
     assert (s[1][left] < 0.3 * s[2][left]).all()  # hidden behind the plate in the near view
+
+
+def test_chunked_scoring_gives_the_candidates_of_the_whole_mesh(monkeypatch):
+    """Faces scored in chunks (each with its own renumbered vertices, on threads) get the same
+    candidates, byte for byte, as the whole mesh scored at once, for every thread count."""
+    vertices, faces = _square(n=12)
+    occ_v = np.array([[-1.2, -1.0, -0.1], [0.0, -1.0, -0.1], [0.0, -1.0, 2.2], [-1.2, -1.0, 2.2]])
+    all_v = np.vstack([vertices, occ_v])
+    all_f = np.vstack([faces, len(vertices) + np.array([[0, 2, 1], [0, 3, 2]])])
+    areas, normals = face_areas_normals(all_v, all_f)
+    caster = RayCaster(all_v, all_f)
+    views = [_view([0, -6, 1]), _view([0, -4, 1]), _view([5, -3, 1]), _view([-3, -5, 0.5])]
+    depth = [render_depth(caster, v, 400) for v in views]
+    whole = vs.select_views(views, depth, all_v, all_f, normals, areas, k=3)
+    assert (whole.view[:, 0] >= 0).sum() > 200 and (whole.view[:, 2] >= 0).any()
+    monkeypatch.setattr(vs, "CHUNK_FACES", 37)  # 290 faces: 8 chunks, the last one short
+    for threads in (1, 2, 3):
+        got = vs.select_views(views, depth, all_v, all_f, normals, areas, k=3, threads=threads)
+        for a, b in ((got.view, whole.view), (got.score, whole.score), (got.pixels_per_unit, whole.pixels_per_unit)):
+            assert a.dtype == b.dtype and a.tobytes() == b.tobytes()

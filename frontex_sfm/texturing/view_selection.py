@@ -161,6 +161,26 @@ def score_faces(
     return out_score, out_ppu
 
 
+CHUNK_FACES = 1 << 16  # faces scored together: a fixed split (the same whatever the thread count)
+
+
+class _Chunk:
+    """A run of faces [lo, hi) with its own vertices (those its faces use, renumbered), so that
+    a photo's scoring of the chunk projects only them, on arrays that stay in the cache."""
+
+    def __init__(self, lo: int, hi: int, vertices: np.ndarray, faces: np.ndarray, normals: np.ndarray,
+                 areas: np.ndarray, whole: bool):
+        self.lo, self.hi = lo, hi
+        if whole:  # one chunk: the mesh as given
+            self.vertices, self.faces, self.normals, self.areas = vertices, faces, normals, areas
+        else:
+            used, local = np.unique(np.asarray(faces[lo:hi]), return_inverse=True)
+            self.vertices = vertices[used]
+            self.faces = local.reshape(-1, 3)
+            self.normals, self.areas = normals[lo:hi], areas[lo:hi]
+        self.geometry = FaceGeometry(self.vertices, self.faces, self.normals)
+
+
 def select_views(
     views: list[View],
     depth_maps: list[DepthMap],
@@ -176,25 +196,32 @@ def select_views(
     threads: int | None = 1,
 ) -> ViewCandidates:
     """The K best photos of every face over all photos (streamed: one photo's scores at a time,
-    scored on ``threads`` threads (None: all cores) and merged in photo order)."""
+    merged in photo order). Every photo scores the faces in fixed chunks of CHUNK_FACES, each
+    chunk's scores merged into its own rows of the K best, on ``threads`` threads (None: all
+    cores): the scoring and the merge both run in parallel, and the result does not depend on
+    the thread count (every chunk is computed the same way)."""
     n_faces = len(faces)
-    geometry = FaceGeometry(vertices, faces, normals)
+    bounds = list(range(0, n_faces, CHUNK_FACES)) + [n_faces]
+    whole = len(bounds) <= 2
+    chunks = [_Chunk(lo, hi, vertices, faces, normals, areas, whole) for lo, hi in zip(bounds[:-1], bounds[1:])]
     # The K best so far as K contiguous columns each (best first): a photo's scores are inserted
-    # by a bubble pass over the columns, on the rows it enters only.
+    # on the rows it enters only (_insert), chunk by chunk into views of these columns.
     top_s = [np.zeros(n_faces, dtype=np.float32) for _ in range(k)]
     top_v = [np.full(n_faces, -1, dtype=np.int32) for _ in range(k)]
     top_p = [np.zeros(n_faces, dtype=np.float32) for _ in range(k)]
 
-    def score_one(item):
-        view, depth_map = item
-        return score_faces(view, depth_map, vertices, faces, normals, areas,
-                           score=score, min_angle_cos=min_angle_cos, depth_tolerance=depth_tolerance,
-                           geometry=geometry)
-
     with Progress(len(views), "photos scored", "photo") as bar:
-        for index, (view, (s, ppu)) in enumerate(zip(views, thread_map(score_one, zip(views, depth_maps), threads))):
+        for index, (view, depth_map) in enumerate(zip(views, depth_maps)):
+            def score_chunk(c: _Chunk, view=view, depth_map=depth_map, index=index) -> None:
+                s, ppu = score_faces(view, depth_map, c.vertices, c.faces, c.normals, c.areas, score=score,
+                                     min_angle_cos=min_angle_cos, depth_tolerance=depth_tolerance,
+                                     geometry=c.geometry)
+                _insert([t[c.lo:c.hi] for t in top_s], [t[c.lo:c.hi] for t in top_v],
+                        [t[c.lo:c.hi] for t in top_p], index, s, ppu)
+
+            for _ in thread_map(score_chunk, chunks, threads):
+                pass
             bar.step("  view selection %d/%d: %s", index + 1, len(views), view.name)
-            _insert(top_s, top_v, top_p, index, s, ppu)
     top_view, top_score, top_ppu = (np.stack(t, axis=1) for t in (top_v, top_s, top_p))
     top_view[top_score <= 0] = -1
     return ViewCandidates(view=top_view, score=top_score, pixels_per_unit=top_ppu)
