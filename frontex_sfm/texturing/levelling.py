@@ -31,6 +31,7 @@ import scipy.sparse as sp
 
 from .face_colours import FaceColours
 from .grouping import group_keys
+from .parallel import thread_map
 from ..progress import log
 from .view_selection import ViewCandidates
 
@@ -183,7 +184,7 @@ def pair_equations(colours: FaceColours, candidates: ViewCandidates, max_samples
 
 def estimate_levelling(colours: FaceColours, candidates: ViewCandidates, n_views: int, *, n_knots: int = 5,
                        smoothness: float = 1.0, ridge: float = 0.05, iterations: int = 4,
-                       max_samples: int = 100_000) -> ColourCorrection:
+                       max_samples: int = 100_000, threads: int | None = 1) -> ColourCorrection:
     """Per-photo, per-channel tone curves from the samples two photos share (module docstring).
 
     Args:
@@ -196,6 +197,7 @@ def estimate_levelling(colours: FaceColours, candidates: ViewCandidates, n_views
         ridge: weight of the pull toward the identity, relative to each unknown's own data
             weight (photos without shared samples stay the identity).
         iterations: reweighting rounds (the first is plain least squares, then Cauchy loss).
+        threads: channels solved at once (None: all cores); the result does not depend on it.
     """
     knots = np.linspace(0.0, 255.0, n_knots)
     correction = ColourCorrection(knots=knots, values=np.tile(knots, (n_views, 3, 1)))
@@ -207,11 +209,13 @@ def estimate_levelling(colours: FaceColours, candidates: ViewCandidates, n_views
     D = sp.kron(sp.eye(n_views), sp.diags([1.0, -2.0, 1.0], [0, 1, 2], shape=(max(n_knots - 2, 0), n_knots)))
     DtD = (D.T @ D).toarray() if n_knots > 2 else np.zeros((n_unknown, n_unknown))
     identity = np.tile(knots, n_views)
-    for c in range(3):
+
+    def solve_channel(c: int):
+        """Knot values (n_views n_knots,) of channel c and the residual MAD, or None."""
         ok = (ca[:, c] > CLIP_LOW) & (ca[:, c] < CLIP_HIGH) & (cb[:, c] > CLIP_LOW) & (cb[:, c] < CLIP_HIGH)
         a, b = va[ok], vb[ok]
         if len(a) == 0:
-            continue
+            return None
         system = _PairSystem(a, *_knot_interval(ca[ok, c], knots), b, *_knot_interval(cb[ok, c], knots),
                              n_views, n_knots)
         used = np.bincount(np.concatenate([a, b]), minlength=n_views) > 0
@@ -246,6 +250,12 @@ def estimate_levelling(colours: FaceColours, candidates: ViewCandidates, n_views
             mad = 1.4826 * np.median(np.abs(r))
             cauchy = max(2.5 * mad, 2.0)
             weight = 1.0 / (1.0 + (r / cauchy) ** 2)
-        correction.values[:, c, :] = w.reshape(n_views, n_knots)
-        log.debug("levelling channel %d: %d pairs, residual MAD %.2f levels", c, len(a), mad)
+        return w, len(a), mad
+
+    # The three channels are independent: solved on threads (large numpy work), stored in order.
+    for c, result in enumerate(thread_map(solve_channel, range(3), threads)):
+        if result is not None:
+            w, n_pairs, mad = result
+            correction.values[:, c, :] = w.reshape(n_views, n_knots)
+            log.debug("levelling channel %d: %d pairs, residual MAD %.2f levels", c, n_pairs, mad)
     return correction

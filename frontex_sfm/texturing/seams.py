@@ -34,7 +34,8 @@ def seam_steps(views, depth_maps, vertices, faces, areas, candidates, options: T
     with timer.stage("levelling"):
         if options.levelling != "off":
             correction = estimate_levelling(colours, candidates, len(views),
-                                            n_knots=2 if options.levelling == "gain_offset" else 5)
+                                            n_knots=2 if options.levelling == "gain_offset" else 5,
+                                            threads=options.threads)
             levelled = correction.apply_candidates(colours.colour, candidates.view[colours.face])
             report["colour_correction"] = correction.summary([v.name for v in views])
             gain, offset = correction.gain_offset()
