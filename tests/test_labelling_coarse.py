@@ -133,3 +133,34 @@ def test_large_regions_skip_the_patch_pass_and_stay_close_to_face_level(monkeypa
     assert e_band <= 1.03 * e_exact
     print(f"seam share {share:.4f}: per-face best {e_best:.1f}, face level {e_exact:.1f}, band {e_band:.1f}")
     assert e_exact < 0.99 * e_best  # the speckle was worth removing
+
+
+def test_kept_edge_colours_give_the_labels_of_fresh_lookups(monkeypatch):
+    """The expansion moves keep the colours of every edge's two labels across moves (updated at
+    the switched faces only): the labels are the same, byte for byte, as with every move looking
+    all colours up afresh, and the kept colours equal a fresh lookup at the end."""
+    from frontex_sfm.texturing import labelling as lab
+
+    vertices, faces, cand, colour = _problem(3, n=60, n_views=4)
+    pairs, length = shared_edges(vertices, faces)
+    energy = _Energy(cand, pairs, length * 1.5, colour, 2.0, 10.0)
+    start = cand.view[:, 0].astype(np.int32)
+    kept = lab._expansions(energy, start, 3)
+    made = []
+    real = lab._EdgeColours
+
+    class Recording(real):
+        def __init__(self, *a, **k):
+            super().__init__(*a, **k)
+            made.append(self)
+
+    monkeypatch.setattr(lab, "_EdgeColours", Recording)
+    assert np.array_equal(lab._expansions(energy, start, 3), kept) and len(made) == 1
+    monkeypatch.setattr(lab, "_EdgeColours", lambda *a, **k: None)  # every move looks colours up
+    fresh = lab._expansions(energy, start, 3)
+    assert fresh.tobytes() == kept.tobytes() and (kept != start).sum() > 50
+    seen = np.flatnonzero(made[0].seen)
+    want = lab._label_colours(energy, kept, energy.column(None, kept), energy._f[seen], energy._g[seen])
+    got = made[0].at(seen)
+    for a, b in zip(got[0] + got[1], want[0] + want[1]):
+        np.testing.assert_array_equal(a, b)

@@ -161,12 +161,63 @@ def _mean_known(cf, cg):
     return tuple(np.where(only_f, a, np.where(only_g, b, (a + b) / 2)) for a, b in zip(cf, cg))
 
 
+def _label_colours(energy: _Energy, label: np.ndarray, current: np.ndarray, f: np.ndarray, h: np.ndarray):
+    """The colours (channel triples) the labels of faces f and h show along the edges (f, h):
+    photo label[f] and photo label[h], each the mean of the two faces' colours in it where known."""
+    lf, lh = label[f], label[h]
+    c_f = _mean_known(energy.colour_at(f, current[f]), energy.colour_at(h, energy.column(h, lf)))
+    c_h = _mean_known(energy.colour_at(f, energy.column(f, lh)), energy.colour_at(h, current[h]))
+    return c_f, c_h
+
+
+class _EdgeColours:
+    """The two label colours of every edge between seen faces (_label_colours), kept across the
+    moves of one run: a move changes them only on the edges at the faces it switched, so those
+    are recomputed (the same values as a fresh lookup) instead of every edge in every move."""
+
+    def __init__(self, energy: _Energy, label: np.ndarray, current: np.ndarray, seen_edge: np.ndarray):
+        self.energy = energy
+        E = len(energy._f)
+        self.c_f = tuple(np.full(E, np.nan) for _ in range(3))
+        self.c_h = tuple(np.full(E, np.nan) for _ in range(3))
+        self.seen = seen_edge
+        # Edges at every face: both ends of the seen edges, grouped by face (CSR).
+        seen = np.flatnonzero(seen_edge)
+        ends = np.concatenate([energy._f[seen], energy._g[seen]])
+        order = np.argsort(ends, kind="stable")
+        self._edge_of = np.concatenate([seen, seen])[order]
+        self._start = np.searchsorted(ends[order], np.arange(len(label) + 1))
+        self.update(label, current, seen)
+
+    def at(self, edges: np.ndarray):
+        return tuple(ch[edges] for ch in self.c_f), tuple(ch[edges] for ch in self.c_h)
+
+    def update(self, label: np.ndarray, current: np.ndarray, edges: np.ndarray) -> None:
+        """Recompute the colours of ``edges`` (seen edges) for the labelling ``label``."""
+        if len(edges) == 0:
+            return
+        c_f, c_h = _label_colours(self.energy, label, current, self.energy._f[edges], self.energy._g[edges])
+        for dst, src in zip(self.c_f + self.c_h, c_f + c_h):
+            dst[edges] = src
+
+    def edges_at(self, faces: np.ndarray) -> np.ndarray:
+        """The seen edges at ``faces`` (sorted, each once)."""
+        start, stop = self._start[faces], self._start[faces + 1]
+        n = stop - start
+        if n.sum() == 0:
+            return np.zeros(0, dtype=np.int64)
+        offset = np.repeat(start - np.concatenate([[0], np.cumsum(n)[:-1]]), n)
+        return np.unique(self._edge_of[offset + np.arange(int(n.sum()))])
+
+
 def _expand(energy: _Energy, label: np.ndarray, alpha: int, free: np.ndarray | None = None,
-            current: np.ndarray | None = None, seen_edge: np.ndarray | None = None) -> np.ndarray | None:
+            current: np.ndarray | None = None, seen_edge: np.ndarray | None = None,
+            edge_colour: "_EdgeColours | None" = None) -> np.ndarray | None:
     """One alpha-expansion move: the new labelling, or None if no face switches. With ``free``
     (F,) bool only those faces may switch (the others keep their photo). ``current`` (F,): the
     candidate column of every face's label (energy.column(None, label)) and ``seen_edge`` (E,):
-    both faces of the edge seen, if the caller keeps them."""
+    both faces of the edge seen, if the caller keeps them; ``edge_colour``: the colours the two
+    labels of every edge show along it (_EdgeColours, kept up to date with ``label``), if kept."""
     at_alpha = energy.column(None, alpha)  # candidate column of alpha and of the current photo
     if current is None:
         current = energy.column(None, label)
@@ -193,8 +244,10 @@ def _expand(energy: _Energy, label: np.ndarray, alpha: int, free: np.ndarray | N
     # The three seam costs every such edge can take, V(lf, lh), V(lf, alpha) and V(alpha, lh),
     # from the colours photos lf, lh and alpha show along the edge, each looked up once.
     if energy.colour is not None:
-        c_f = _mean_known(energy.colour_at(f, current[f]), energy.colour_at(h, energy.column(h, lf)))
-        c_h = _mean_known(energy.colour_at(f, energy.column(f, lh)), energy.colour_at(h, current[h]))
+        if edge_colour is not None:
+            c_f, c_h = edge_colour.at(edges)
+        else:
+            c_f, c_h = _label_colours(energy, label, current, f, h)
         c_a = _mean_known(energy.colour_at(f, at_alpha[f]), energy.colour_at(h, at_alpha[h]))
     else:
         c_f = c_h = c_a = None
@@ -353,16 +406,19 @@ def _expansions(energy: _Energy, label: np.ndarray, max_cycles: int, free: np.nd
     current = energy.column(None, label)
     # Seen faces stay seen (a move only switches seen faces), so the edges between two stay too.
     seen_edge = (label[energy._f] >= 0) & (label[energy._g] >= 0)
+    edge_colour = None if energy.colour is None else _EdgeColours(energy, label, current, seen_edge)
     for cycle in range(max_cycles):
         changed = 0
         for alpha in photos:
             # An exact min cut never raises E (keeping every label is one of the cuts).
-            new = _expand(energy, label, int(alpha), free, current, seen_edge)
+            new = _expand(energy, label, int(alpha), free, current, seen_edge, edge_colour)
             if new is not None:
                 switched = np.flatnonzero(new != label)
                 changed += len(switched)
                 current[switched] = energy.column(switched, int(alpha))
                 label = new
+                if edge_colour is not None:
+                    edge_colour.update(label, current, edge_colour.edges_at(switched))
         log.debug("graph cut cycle %d: %d switches", cycle + 1, changed)
         if changed == 0:
             break
