@@ -42,21 +42,26 @@ class FaceColours:
     colour: np.ndarray
     n_faces: int
 
-    def face_means(self, colour: np.ndarray | None = None) -> np.ndarray:
+    def face_means(self, colour: np.ndarray | None = None, threads: int | None = 1) -> np.ndarray:
         """(F, K, 3) float32 mean colour of each face in each candidate photo (NaN: not seen).
 
-        ``colour`` replaces the stored samples (e.g. levelled ones), same shape.
+        ``colour`` replaces the stored samples (e.g. levelled ones), same shape. ``threads``:
+        candidate columns at once (None: all cores); the result does not depend on it.
         """
         colour = self.colour if colour is None else colour
         S, K, _ = colour.shape
         valid = np.isfinite(colour[:, :, 0])
         out = np.full((self.n_faces, K, 3), np.nan, dtype=np.float32)
-        for k in range(K):
+
+        def column(k: int) -> None:
             n = np.bincount(self.face, weights=valid[:, k], minlength=self.n_faces)
             seen = n > 0
             for c in range(3):
                 s = np.bincount(self.face, weights=np.where(valid[:, k], colour[:, k, c], 0.0), minlength=self.n_faces)
                 out[seen, k, c] = s[seen] / n[seen]
+
+        for _ in thread_map(column, range(K), threads):
+            pass
         return out
 
 

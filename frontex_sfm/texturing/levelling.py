@@ -62,8 +62,9 @@ class ColourCorrection:
             out[..., c] = np.interp(rgb[..., c], self.knots, self.values[view_index, c])
         return out
 
-    def apply_candidates(self, colour: np.ndarray, view: np.ndarray) -> np.ndarray:
-        """Level (S, K, 3) samples whose photo is ``view`` (S, K) (-1: left as is, NaN stays NaN)."""
+    def apply_candidates(self, colour: np.ndarray, view: np.ndarray, threads: int | None = 1) -> np.ndarray:
+        """Level (S, K, 3) samples whose photo is ``view`` (S, K) (-1: left as is, NaN stays NaN),
+        ``threads`` photos at once (None: all cores; each photo's entries are its own)."""
         out = colour.copy()
         flat, rows = view.ravel(), colour.reshape(-1, colour.shape[-1])
         levelled = out.reshape(rows.shape)
@@ -72,10 +73,13 @@ class ColourCorrection:
         key = flat.astype(np.int16) if len(self.values) < 2**15 else flat
         order = np.argsort(key, kind="stable")
         bounds = np.searchsorted(key[order], np.arange(len(self.values) + 1))
-        for v in range(len(self.values)):
+        def level(v: int) -> None:
             entries = order[bounds[v]:bounds[v + 1]]
             if len(entries):
                 levelled[entries] = self.apply(v, rows[entries])
+
+        for _ in thread_map(level, range(len(self.values)), threads):
+            pass
         return out
 
     def gain_offset(self) -> tuple[np.ndarray, np.ndarray]:

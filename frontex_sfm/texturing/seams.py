@@ -36,7 +36,8 @@ def seam_steps(views, depth_maps, vertices, faces, areas, candidates, options: T
             correction = estimate_levelling(colours, candidates, len(views),
                                             n_knots=2 if options.levelling == "gain_offset" else 5,
                                             threads=options.threads)
-            levelled = correction.apply_candidates(colours.colour, candidates.view[colours.face])
+            levelled = correction.apply_candidates(colours.colour, candidates.view[colours.face],
+                                                   threads=options.threads)
             report["colour_correction"] = correction.summary([v.name for v in views])
             gain, offset = correction.gain_offset()
             log.info("levelling: gains %.3f-%.3f, offsets %.1f-%.1f levels over %d photos",
@@ -59,7 +60,7 @@ def seam_steps(views, depth_maps, vertices, faces, areas, candidates, options: T
                      report["faces_outlier"], report["outlier_candidates_rejected"])
     with timer.stage("labelling"):
         if options.view_selection == "graphcut":
-            face_colour = colours.face_means(levelled)
+            face_colour = colours.face_means(levelled, threads=options.threads)
             label = graphcut_labels(vertices, faces, candidates, seam_cost=options.seam_cost,
                                     colour_scale=options.seam_colour_scale, face_colour=face_colour)
             report["faces_changed_photo"] = int((label != candidates.best).sum())
