@@ -159,7 +159,8 @@ class DepthRenderer:
     while the mesh has at most RASTER_FACES_PER_PIXEL faces per depth-map pixel, else ray cast
     with Embree (built on first use). Measured per map: rasterising costs about 0.5 us per face
     (and its numpy work can run on several threads), a ray cast about 0.2 us per pixel plus
-    1.3 us per face once for the tree, one thread at a time (embreex holds the GIL); the
+    1.3 us per face once for the tree (embreex 4.4 releases the GIL while it casts: measured, a
+    Python thread runs at full speed beside a 5 s cast, so maps are cast on several threads); the
     threshold is where the CPU seconds break even (a 400k-face mesh in 700k-pixel maps: 0.25 s
     rasterised, 0.15 s ray cast; 112k faces in 790k pixels: 0.08 s against 0.18 s). The two give the same depths to float32
     rounding (test_zbuffer.py); which one a photo gets depends only on the mesh and the buffer size.
