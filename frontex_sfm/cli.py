@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import importlib.util
 import os
 import sys
 
@@ -31,11 +32,18 @@ COMMANDS = {
 }
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The ``frontex`` parser. With ``command``, only that sub-command gets its flags (the others
+    are listed with their help, as in the full parser), so a run imports its own command's
+    module and not the six others (their option models, the batch loader, YAML)."""
     parser = argparse.ArgumentParser(prog="frontex", description=__doc__.splitlines()[0])
-    parser.add_argument("--version", action="version", version=_version())
+    parser.add_argument("--version", action=_LazyVersion)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name, help_text in COMMANDS.items():
+        if command is not None and name != command:
+            if importlib.util.find_spec(f"frontex_sfm.commands.{name}") is not None:
+                sub.add_parser(name, help=help_text, description=help_text)
+            continue
         module = _command_module(name)
         if module is None:
             continue
@@ -45,6 +53,24 @@ def build_parser() -> argparse.ArgumentParser:
         module.add_arguments(p)
         p.set_defaults(_module=module)
     return parser
+
+
+class _LazyVersion(argparse._VersionAction):
+    """``--version``, looking the version up only when asked (importlib.metadata is slow to load)."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        self.version = _version()
+        super().__call__(parser, namespace, values, option_string)
+
+
+def _command_in(argv: list[str]) -> str | None:
+    """The sub-command named in ``argv`` (its first word that is not an option), if it is one."""
+    for i, arg in enumerate(argv):
+        if arg == "--":
+            return argv[i + 1] if i + 1 < len(argv) and argv[i + 1] in COMMANDS else None
+        if not arg.startswith("-"):
+            return arg if arg in COMMANDS else None
+    return None
 
 
 def _command_module(name: str):
@@ -66,8 +92,12 @@ def _version() -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else argv
+    parser = build_parser(_command_in(argv))
     args = parser.parse_args(argv)
+    if getattr(args, "command", None) and not hasattr(args, "_module"):  # not the command guessed
+        parser = build_parser()
+        args = parser.parse_args(argv)
     if not getattr(args, "command", None):
         parser.print_help()
         return 1
@@ -80,7 +110,7 @@ def main(argv: list[str] | None = None) -> int:
     for warning in deprecation_warnings(args):
         log.warning("%s", warning)
     try:
-        with command_line(sys.argv[1:] if argv is None else argv):  # for report.json's provenance
+        with command_line(argv):  # for report.json's provenance
             return int(args._module.main(args) or 0)
     except FrontexError as exc:
         print(f"frontex {args.command}: error: {exc}", file=sys.stderr)

@@ -126,6 +126,38 @@ def test_axis_rotations_are_exact_signed_permutations(axis):
     assert np.array_equal(R @ R.T, np.eye(3)) and np.linalg.det(R) == 1.0
 
 
+def _quat_by_scipy(R: np.ndarray) -> np.ndarray:
+    q = Rotation.from_matrix(R).as_quat()
+    return (-q if q[3] < 0 else q) + 0.0
+
+
+@settings(max_examples=200, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1))
+def test_node_quaternion_has_the_bits_of_scipys(seed):
+    # the GLB node rotation is written without scipy.spatial; its bits must stay scipy's
+    R = Rotation.random(random_state=seed).as_matrix()
+    up = np.random.default_rng(seed).normal(size=3)
+    for M in (R, rotation_to_y_up(up), rotation_to_y_up(R[2])):
+        assert np.array_equal(rotation_quaternion(M), _quat_by_scipy(M))
+
+
+def test_node_quaternion_of_every_axis_rotation_has_scipys_bits():
+    import itertools
+
+    for perm in itertools.permutations(range(3)):
+        for signs in itertools.product([1.0, -1.0], repeat=3):
+            M = np.zeros((3, 3))
+            M[range(3), perm] = signs
+            if np.linalg.det(M) > 0:
+                assert np.array_equal(rotation_quaternion(M), _quat_by_scipy(M))
+    for axis in AXES.values():
+        M = rotation_to_y_up(np.array(axis, dtype=np.float64))
+        assert np.array_equal(rotation_quaternion(M), _quat_by_scipy(M))
+    # not orthonormal to 1e-12: scipy's own orthogonalisation, as before
+    M = rotation_to_y_up(np.array([0.3, 0.2, 0.9])) * (1 + 1e-9)
+    assert np.array_equal(rotation_quaternion(M), _quat_by_scipy(M))
+
+
 # ----------------------------------------------------------------------------------------------
 # Files
 

@@ -174,10 +174,34 @@ def rotation_to_y_up(up: np.ndarray) -> np.ndarray:
 
 def rotation_quaternion(rotation: np.ndarray) -> np.ndarray:
     """(4,) unit quaternion (x, y, z, w), glTF's order, of a (3, 3) rotation; w >= 0."""
-    from scipy.spatial.transform import Rotation
+    m = np.asarray(rotation, dtype=np.float64)
+    if m.shape != (3, 3) or not np.all(np.abs(m @ m.T - np.eye(3)) <= 1e-12) or np.linalg.det(m) <= 0:
+        # not a rotation to 1e-12: scipy orthogonalises it (or says what is wrong)
+        from scipy.spatial.transform import Rotation
 
-    q = Rotation.from_matrix(np.asarray(rotation, dtype=np.float64)).as_quat()
+        q = Rotation.from_matrix(m).as_quat()
+    else:
+        q = _quaternion_of_rotation(m)
     return (-q if q[3] < 0 else q) + 0.0  # + 0.0: no -0.0 in the file
+
+
+def _quaternion_of_rotation(m: np.ndarray) -> np.ndarray:
+    """(4,) x, y, z, w of an orthonormal (3, 3) rotation by the largest of the diagonal and the
+    trace (Markley's choice), the operations of scipy's ``Rotation.from_matrix`` in the same
+    order, so the glTF node gets the same bits (tested against it) without importing
+    scipy.spatial (~60 ms of every run's start-up)."""
+    trace = m[0, 0] + m[1, 1] + m[2, 2]
+    choice = int(np.argmax([m[0, 0], m[1, 1], m[2, 2], trace]))
+    q = np.empty(4)
+    if choice < 3:
+        i, j, k = choice, (choice + 1) % 3, (choice + 2) % 3
+        q[i] = 1 - trace + 2 * m[i, i]
+        q[j] = m[j, i] + m[i, j]
+        q[k] = m[k, i] + m[i, k]
+        q[3] = m[k, j] - m[j, k]
+    else:
+        q[:] = m[2, 1] - m[1, 2], m[0, 2] - m[2, 0], m[1, 0] - m[0, 1], 1 + trace
+    return q / np.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
 
 
 def angle_deg(a: np.ndarray, b: np.ndarray) -> float:

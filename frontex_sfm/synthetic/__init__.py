@@ -12,37 +12,39 @@ Used by the tests, the benchmarks and ``frontex demo``. Modules:
 * :mod:`.workspace` - write a scene as a COLMAP workspace.
 """
 
-from .metrics import psnr, sharpness, ssim
-from .render import (
-    DEFAULT_BACKGROUND,
-    MeshCaster,
-    Photometric,
-    RayHits,
-    bilinear,
-    camera_rays,
-    cast_pixels,
-    empty_pixel_hits,
-    pixel_samples,
-    rescaled_view,
-    render_photo,
-    render_photos,
-    render_projective,
-    render_textured,
-    render_truth,
-)
-from .scenes import (
-    SyntheticScene,
-    benchmark_scene,
-    relief_scene,
-    building_scene,
-    curved_scene,
-    demo_scene,
-    look_at,
-    occlusion_scene,
-    telephoto_scene,
-)
-from .texture_fields import FaceFrames, FacadeTexture, SolidTexture, TextureField, bake_atlas
-from .workspace import undistort_photo, write_colmap_workspace, write_scene_mesh
+from __future__ import annotations
+
+import importlib
+
+# Names -> submodule, imported on first use (PEP 562): the report imports .render and .metrics,
+# and must not pay for .scenes (trimesh, scipy.spatial/optimize: ~0.3 s) on every run.
+_NAMES = {
+    "metrics": ("psnr", "sharpness", "ssim"),
+    "render": ("DEFAULT_BACKGROUND", "MeshCaster", "Photometric", "RayHits", "bilinear", "camera_rays",
+               "cast_pixels", "empty_pixel_hits", "pixel_samples", "rescaled_view", "render_photo",
+               "render_photos", "render_projective", "render_textured", "render_truth"),
+    "scenes": ("SyntheticScene", "benchmark_scene", "relief_scene", "building_scene", "curved_scene",
+               "demo_scene", "look_at", "occlusion_scene", "telephoto_scene"),
+    "texture_fields": ("FaceFrames", "FacadeTexture", "SolidTexture", "TextureField", "bake_atlas"),
+    "workspace": ("undistort_photo", "write_colmap_workspace", "write_scene_mesh"),
+}
+_MODULE_OF = {name: module for module, names in _NAMES.items() for name in names}
+
+
+def __getattr__(name: str):
+    if name in _NAMES:  # a submodule itself (frontex_sfm.synthetic.scenes)
+        return importlib.import_module(f".{name}", __name__)
+    module = _MODULE_OF.get(name)
+    if module is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(f".{module}", __name__), name)
+    globals()[name] = value  # once
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_MODULE_OF) | set(_NAMES))
+
 
 __all__ = [
     "DEFAULT_BACKGROUND", "FaceFrames", "FacadeTexture", "MeshCaster", "Photometric", "RayHits",
