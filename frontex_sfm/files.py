@@ -94,6 +94,74 @@ def write_atomic(path: str | Path, chunks: bytes | str | Iterable[bytes]) -> Pat
     return path
 
 
-def write_json_atomic(path: str | Path, data: Any, indent: int = 1) -> Path:
-    """``data`` as JSON (plus a newline) through :func:`write_atomic`."""
-    return write_atomic(path, json.dumps(data, indent=indent, sort_keys=False) + "\n")
+def write_json_atomic(path: str | Path, data: Any, indent: int | None = 1) -> Path:
+    """``data`` as JSON (plus a newline) through :func:`write_atomic`: the text of
+    :func:`json_text`, which is ``json.dumps(data, indent=indent)``'s."""
+    return write_atomic(path, json_text(data, indent) + "\n")
+
+
+#: Lists at least this long are written by :func:`json_text`'s fast path.
+LONG_LIST = 4096
+
+
+def json_text(data: Any, indent: int | None = 1) -> str:
+    """``json.dumps(data, indent=indent)``, character for character, with long lists of plain
+    integers, or of strings and None (report.json's per-face lists: 400,000 items for a 400k-face
+    mesh, 0.3-0.4 s through the json module's Python encoder with an indent) joined at C speed.
+
+    Each such list is swapped for a placeholder string, the rest is dumped by the json module,
+    and the placeholder is replaced by the list's items (ints by orjson, strings by the json
+    module's own escaping, once per distinct string), laid out as json lays out a list there.
+    """
+    lists: list[list] = []
+
+    def swap(value: Any) -> Any:
+        if isinstance(value, dict):
+            return {k: swap(v) for k, v in value.items()}
+        if isinstance(value, (list, tuple)):
+            if len(value) >= LONG_LIST and _flat(value):
+                lists.append(value)
+                return f"\x00frontex-json-list-{len(lists) - 1}\x00"
+            return [swap(v) for v in value]
+        return value
+
+    if not (indent is None or type(indent) is int):  # a string indent: json's own way
+        return json.dumps(data, indent=indent, sort_keys=False)
+    swapped = swap(data)
+    text = json.dumps(swapped, indent=indent, sort_keys=False)
+    if not lists:
+        return text
+    if indent is None:
+        item_sep, ends = ", ", ("[", "]")
+    else:
+        pad = " " * indent
+    pieces, start = [], 0
+    for k, items in enumerate(lists):
+        marker = json.dumps(f"\x00frontex-json-list-{k}\x00")
+        at = text.index(marker, start)
+        if indent is not None:
+            lead = text[text.rfind("\n", 0, at) + 1:at]
+            lead = lead[:len(lead) - len(lead.lstrip(" "))]
+            item_sep, ends = ",\n" + lead + pad, ("[\n" + lead + pad, "\n" + lead + "]")
+        pieces += [text[start:at], ends[0], _items_text(items, item_sep), ends[1]]
+        start = at + len(marker)
+    pieces.append(text[start:])
+    return "".join(pieces)
+
+
+def _flat(items: list | tuple) -> bool:
+    """All plain ints (not bools), or all strings and None."""
+    kinds = set(map(type, items))
+    return kinds == {int} or kinds <= {str, type(None)}
+
+
+def _items_text(items: list | tuple, sep: str) -> str:
+    if type(items[0]) is int:
+        try:
+            import orjson
+
+            return orjson.dumps(list(items)).decode("ascii")[1:-1].replace(",", sep)
+        except (ImportError, TypeError):  # an integer beyond 64 bits
+            return sep.join(map(str, items))
+    tokens = {x: json.dumps(x) for x in set(items)}
+    return sep.join(map(tokens.__getitem__, items))

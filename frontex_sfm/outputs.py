@@ -175,23 +175,25 @@ def _write_files(mesh: TexturedMesh, staging: Path, export: ExportOptions, basen
     ``mesh.report``, for the summary), as do the seconds of the export and report stages.
     """
     from .export import resolve_up, save_textured_mesh
-    from .export.images import encode_page
+    from .export.images import EncodedPages
     from .report.provenance import with_export_options
     from .report.write import write_report_files
-    from .texturing.parallel import thread_map
+    from .texturing.parallel import resolve_threads
 
     timer = StageTimer()
     with timer.stage("export"):
-        threads = getattr(mesh.evidence, "threads", None)
-        encoded = list(thread_map(lambda page: encode_page(page, export.image_format, export.jpeg_quality),
-                                  mesh.pages, threads))
+        threads = resolve_threads(getattr(mesh.evidence, "threads", None))
         up = resolve_up(mesh, export.up)
         glb_up = resolve_up(mesh, export.up, y_up=export.y_up)
-        listed: list[Path] = []
-        for fmt in export.formats:
-            listed += save_textured_mesh(mesh, staging / f"{basename}.{fmt}", image_format=export.image_format,
-                                         jpeg_quality=export.jpeg_quality, unlit=export.unlit,
-                                         up=glb_up if fmt == "glb" else up, encoded=encoded)
+        files: dict[str, list[Path]] = {}
+        # The pages are encoded on worker threads meanwhile; the text formats go first (their
+        # numbers are made while the pages encode), the GLB, which embeds the pages, last.
+        with EncodedPages(mesh.pages, export.image_format, export.jpeg_quality, threads) as encoded:
+            for fmt in sorted(dict.fromkeys(export.formats), key=lambda f: f == "glb"):
+                files[fmt] = save_textured_mesh(mesh, staging / f"{basename}.{fmt}", image_format=export.image_format,
+                                                jpeg_quality=export.jpeg_quality, unlit=export.unlit,
+                                                up=glb_up if fmt == "glb" else up, encoded=encoded)
+        listed: list[Path] = [p for fmt in export.formats for p in files[fmt]]
     report = mesh.report
     report["up"] = {**glb_up.as_dict(), "described": _up_summary(glb_up, up, export.formats)}
     if "provenance" in report:

@@ -9,9 +9,6 @@ import numpy as np
 from ..errors import FrontexError
 from ..textured_mesh import TexturedMesh
 
-# Rows formatted per '%' operation: bounds the temporary Python objects to a few tens of MB.
-_CHUNK_ROWS = 200_000
-
 
 @dataclass(frozen=True)
 class CheckedMesh:
@@ -76,19 +73,3 @@ def written_vertices(vertices: np.ndarray, up) -> np.ndarray:
     if up is None or not up.rotates_vertices:
         return vertices
     return vertices @ np.asarray(up.rotation, dtype=np.float64).T + 0.0  # + 0.0: no -0.0 in the file
-
-
-def format_rows(row_format: str, values: np.ndarray) -> str:
-    """``row_format % row`` for every row of the 2-D ``values``, concatenated.
-
-    One ``%`` operation formats a whole chunk of rows in C, which is ~10x faster than a Python
-    loop per row. ``%r`` of a Python float is its shortest repr, which reads back bit-exactly.
-    """
-    values = np.asarray(values)
-    if values.ndim != 2:
-        raise ValueError("values must be 2-D")
-    parts = []
-    for start in range(0, len(values), _CHUNK_ROWS):
-        chunk = values[start:start + _CHUNK_ROWS]
-        parts.append((row_format * len(chunk)) % tuple(chunk.ravel().tolist()))
-    return "".join(parts)

@@ -3,7 +3,10 @@
 from __future__ import annotations
 
 import hashlib
+import threading
 from collections import OrderedDict
+from collections.abc import Sequence
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 
 import cv2
@@ -20,6 +23,7 @@ PNG_COMPRESSION = 3
 # many bytes (least recently used dropped first).
 _CACHE_BYTES = 1 << 30
 _cache: "OrderedDict[tuple, EncodedImage]" = OrderedDict()
+_cache_lock = threading.Lock()  # pages are encoded on worker threads (EncodedPages)
 
 
 @dataclass(frozen=True)
@@ -57,13 +61,15 @@ def encode_page(rgb: np.ndarray, image_format: str = "png", jpeg_quality: int = 
     page = np.ascontiguousarray(page)
     key = (hashlib.blake2b(page.data, digest_size=20).hexdigest(), page.shape, mime,
            int(jpeg_quality) if mime == "image/jpeg" else None)
-    if key in _cache:
-        _cache.move_to_end(key)
-        return _cache[key]
+    with _cache_lock:
+        if key in _cache:
+            _cache.move_to_end(key)
+            return _cache[key]
     encoded = _encode(page, mime, ext, jpeg_quality)
-    _cache[key] = encoded
-    while sum(len(e.data) for e in _cache.values()) > _CACHE_BYTES and len(_cache) > 1:
-        _cache.popitem(last=False)
+    with _cache_lock:
+        _cache[key] = encoded
+        while sum(len(e.data) for e in _cache.values()) > _CACHE_BYTES and len(_cache) > 1:
+            _cache.popitem(last=False)
     return encoded
 
 
@@ -85,3 +91,33 @@ def _encode(page: np.ndarray, mime: str, ext: str, jpeg_quality: int) -> Encoded
     if not ok:
         raise RuntimeError(f"OpenCV could not encode a {page.shape[1]}x{page.shape[0]} page as {ext}")
     return EncodedImage(data=buf.tobytes(), mime_type=mime, extension=ext)
+
+
+class EncodedPages(Sequence):
+    """The pages of a model being encoded on worker threads (OpenCV releases the GIL): item ``k``
+    waits for page ``k``. Writers ask for a page only when they write it, so the text of the
+    OBJ and VRML97 files is made meanwhile. Use as a context manager (the workers are joined)."""
+
+    def __init__(self, pages: Sequence[np.ndarray], image_format: str = "png", jpeg_quality: int = 90,
+                 threads: int = 1) -> None:
+        _format(image_format)  # a bad format is refused here, not on a worker
+        self._pool = None
+        if threads <= 1 or not pages:
+            self._items = [encode_page(p, image_format, jpeg_quality) for p in pages]
+            return
+        self._pool = ThreadPoolExecutor(max_workers=min(threads, len(pages)), thread_name_prefix="frontex-png")
+        self._items = [self._pool.submit(encode_page, p, image_format, jpeg_quality) for p in pages]
+
+    def __getitem__(self, k):
+        item = self._items[k]
+        return item.result() if isinstance(item, Future) else item
+
+    def __len__(self) -> int:
+        return len(self._items)
+
+    def __enter__(self) -> "EncodedPages":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)

@@ -17,9 +17,10 @@ import numpy as np
 
 from ..progress import log
 from ..textured_mesh import TexturedMesh
-from ._common import check_mesh, format_rows, written_vertices
+from ._common import check_mesh, written_vertices
 from ._files import page_image_path, write_atomic
 from .images import EncodedImage, encode_page, image_extension
+from .text import g9_rows, int_pair_rows, prefixed, repr_rows, shared_rows
 
 
 def write_obj(mesh: TexturedMesh, path: Path, *, image_format: str = "png", jpeg_quality: int = 90,
@@ -50,24 +51,23 @@ def write_obj(mesh: TexturedMesh, path: Path, *, image_format: str = "png", jpeg
         image_paths.append((page, img_path))
         mtl_lines.append(f"\nnewmtl page{page}\nKa 1 1 1\nKd 1 1 1\nKs 0 0 0\nillum 1\nmap_Kd {img_path.name}\n")
 
-    # images first: the model never names a file that is not there yet
+    tex = np.column_stack([m.uvs[:, 0], 1.0 - m.uvs[:, 1]])  # OBJ: origin at the lower left
+    chunks = [f"# frontex_sfm\nmtllib {mtl_path.name}\no {path.stem}\n".encode("utf-8"),
+              prefixed(shared_rows(repr_rows, written_vertices(m.vertices, up)), b"v "),
+              prefixed(shared_rows(g9_rows, tex), b"vt ")]
+    for page, face_ids in enumerate(page_faces):
+        if len(face_ids) == 0:
+            continue
+        chunks.append(f"usemtl page{page}\n".encode("ascii"))
+        chunks.append(prefixed(int_pair_rows(m.faces[face_ids] + 1, b"/"), b"f "))  # a/a b/b c/c
+    # the text first (the pages may still be encoding: EncodedPages), then the images and the
+    # material file, then the model: it never names a file that is not there yet
     for page, img_path in image_paths:
         image = encoded[page] if encoded is not None else encode_page(m.pages[page], image_format, jpeg_quality)
         write_atomic(img_path, image.data)
         written.append(img_path)
     write_atomic(mtl_path, "".join(mtl_lines).encode("utf-8"))
     written.append(mtl_path)
-
-    tex = np.column_stack([m.uvs[:, 0], 1.0 - m.uvs[:, 1]])  # OBJ: origin at the lower left
-    chunks = [f"# frontex_sfm\nmtllib {mtl_path.name}\no {path.stem}\n".encode("utf-8"),
-              format_rows("v %r %r %r\n", written_vertices(m.vertices, up)).encode("ascii"),
-              format_rows("vt %.9g %.9g\n", tex).encode("ascii")]
-    for page, face_ids in enumerate(page_faces):
-        if len(face_ids) == 0:
-            continue
-        one_based = np.repeat(m.faces[face_ids] + 1, 2, axis=1)  # a/a b/b c/c
-        chunks.append(f"usemtl page{page}\n".encode("ascii"))
-        chunks.append(format_rows("f %d/%d %d/%d %d/%d\n", one_based).encode("ascii"))
     write_atomic(path, chunks)
     written.insert(0, path)
     log.debug("wrote %s with %d page images", path, len(image_paths))

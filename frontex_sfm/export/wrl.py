@@ -23,9 +23,10 @@ import numpy as np
 
 from ..progress import log
 from ..textured_mesh import TexturedMesh
-from ._common import check_mesh, format_rows, written_vertices
+from ._common import check_mesh, written_vertices
 from ._files import page_image_path, write_atomic
 from .images import EncodedImage, encode_page, image_extension
+from .text import g9_rows, int_rows, repr_rows, shared_rows
 
 COORD_DEF = "frontex_coords"
 TEXCOORD_DEF = "frontex_uvs"
@@ -52,16 +53,15 @@ def write_wrl(mesh: TexturedMesh, path: Path, *, image_format: str = "png", jpeg
     m = check_mesh(mesh)
     ext = image_extension(image_format)
     written: list[Path] = []
+    image_paths: list[tuple[int, Path]] = []
     pieces: list[bytes] = [b"#VRML V2.0 utf8\n# frontex_sfm\n"]
     first = True
     for page, face_ids in enumerate(m.page_faces()):
         if len(face_ids) == 0:
             continue
         img_path = page_image_path(path, page, ext)
-        image = encoded[page] if encoded is not None else encode_page(m.pages[page], image_format, jpeg_quality)
-        write_atomic(img_path, image.data)
-        written.append(img_path)
-        index_text = format_rows("%d, %d, %d, -1,\n", m.faces[face_ids]).encode("ascii")
+        image_paths.append((page, img_path))
+        index_text = int_rows(m.faces[face_ids], b", ").replace(b"\n", b", -1,\n")
         pieces.append(
             ("Shape {\n"
              "  appearance Appearance {\n"
@@ -72,10 +72,10 @@ def write_wrl(mesh: TexturedMesh, path: Path, *, image_format: str = "png", jpeg
         if first:
             tex = np.column_stack([m.uvs[:, 0], 1.0 - m.uvs[:, 1]])  # VRML: origin at the lower left
             pieces += [f"    coord DEF {COORD_DEF} Coordinate {{ point [\n".encode("ascii"),
-                       format_rows("%r %r %r,\n", written_vertices(m.vertices, up)).encode("ascii"),
+                       shared_rows(repr_rows, written_vertices(m.vertices, up)).replace(b"\n", b",\n"),
                        b"    ] }\n",
                        f"    texCoord DEF {TEXCOORD_DEF} TextureCoordinate {{ point [\n".encode("ascii"),
-                       format_rows("%.9g %.9g,\n", tex).encode("ascii"),
+                       shared_rows(g9_rows, tex).replace(b"\n", b",\n"),
                        b"    ] }\n"]
             first = False
         else:
@@ -83,6 +83,12 @@ def write_wrl(mesh: TexturedMesh, path: Path, *, image_format: str = "png", jpeg
         pieces += [b"    coordIndex [\n", index_text, b"    ]\n",
                    b"    texCoordIndex [\n", index_text, b"    ]\n",
                    b"  }\n}\n"]
+    # the text first (the pages may still be encoding: EncodedPages), then the images, then the
+    # model: it never names a file that is not there yet
+    for page, img_path in image_paths:
+        image = encoded[page] if encoded is not None else encode_page(m.pages[page], image_format, jpeg_quality)
+        write_atomic(img_path, image.data)
+        written.append(img_path)
     write_atomic(path, pieces)
     written.insert(0, path)
     log.debug("wrote %s with %d page images", path, len(written) - 1)

@@ -1,0 +1,158 @@
+"""Rows of numbers as text for the OBJ and VRML97 writers, at C speed, with the bytes of Python's
+own formatting: ``repr(x)`` (the shortest text that reads back as the same float64), ``'%.9g' % x``
+and ``'%d' % i``.
+
+orjson turns a whole numpy array into text in C (shortest round-trip digits, as ``repr``; integers
+as ``%d``); bytes.replace then turns its brackets and commas into rows. Where orjson spells a
+number differently from Python (exponents: ``1e-6`` for ``1e-06``, ``0.00001`` for ``1e-05``) the
+row is formatted by Python instead; such rows are rare (coordinates below 1e-4 or from 1e16).
+For ``%.9g`` the nine significant digits are found by numpy (``x * 10**k`` rounded to an integer
+``N``, exact unless the product lies within 1e-6 of a rounding tie, where Python formats the
+row), and ``N / 10**k`` (the float64 nearest to that decimal, one correctly rounded division) is
+written by orjson, whose shortest digits are then exactly those nine, trailing zeros dropped.
+
+Every function returns the rows as bytes, values separated by ``sep``, each row ended by ``\\n``
+(a writer turns ``\\n`` into its own line end with bytes.replace: no number holds one).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import threading
+from collections import OrderedDict
+from typing import Callable
+
+import numpy as np
+import orjson
+
+_NUMPY = orjson.OPT_SERIALIZE_NUMPY
+_POW10 = np.array([float(10 ** k) for k in range(23)])  # exact
+
+# The OBJ and the VRML97 file of one model hold the same vertex and uv rows: made once, kept
+# by a digest of the values (as export.images keeps encoded pages), up to this many bytes.
+_SHARED_BYTES = 256 << 20
+_shared: "OrderedDict[tuple, bytes]" = OrderedDict()
+_shared_lock = threading.Lock()
+
+
+def shared_rows(rows: Callable[[np.ndarray, bytes], bytes], values: np.ndarray, sep: bytes = b" ") -> bytes:
+    """``rows(values, sep)``, reused when the same values were formatted the same way before."""
+    v = np.ascontiguousarray(values)
+    key = (rows.__name__, sep, v.dtype.str, v.shape, hashlib.blake2b(v.data, digest_size=20).digest())
+    with _shared_lock:
+        text = _shared.get(key)
+        if text is not None:
+            _shared.move_to_end(key)
+            return text
+    text = rows(v, sep)
+    with _shared_lock:
+        _shared[key] = text
+        while sum(len(t) for t in _shared.values()) > _SHARED_BYTES and len(_shared) > 1:
+            _shared.popitem(last=False)
+    return text
+
+
+def repr_rows(values: np.ndarray, sep: bytes = b" ") -> bytes:
+    """Rows of the (N, K) float64 ``values``, each value as ``repr(float)``."""
+    v = np.ascontiguousarray(values, dtype=np.float64)
+    if v.ndim != 2:
+        raise ValueError("values must be 2-D")
+    if v.size == 0:
+        return b"\n" * len(v) if v.shape[1] == 0 else b""
+    body = _rows(orjson.dumps(v, option=_NUMPY), sep)
+    a = np.abs(v)
+    odd = ((a < 1e-4) & (v != 0)) | (a >= 1e16)  # where repr writes an exponent
+    return _python_rows(body, v, odd.any(axis=1), sep, repr)
+
+
+def g9_rows(values: np.ndarray, sep: bytes = b" ") -> bytes:
+    """Rows of the (N, K) float64 ``values``, each value as ``'%.9g' % value``."""
+    v = np.ascontiguousarray(values, dtype=np.float64)
+    if v.ndim != 2:
+        raise ValueError("values must be 2-D")
+    if v.size == 0:
+        return b"\n" * len(v) if v.shape[1] == 0 else b""
+    a = np.abs(v)
+    # %.9g writes a fixed-point number for 1e-4 <= |x| < 1e9 (after rounding to nine digits)
+    plain = (a >= 1e-4) & (a < 1e9)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        exponent = np.floor(np.log10(np.where(plain, a, 1.0)))
+    k = np.clip(8 - exponent, 0, 12).astype(np.int64)
+    scaled = np.where(plain, a, 1.0) * _POW10[k]
+    # log10 may be off by one next to a power of ten: then the product is not a nine-digit number
+    plain &= (scaled >= 1e8) & (scaled < 1e9 - 0.5)
+    rounded = np.rint(scaled)
+    # the product carries at most 6e-8 of rounding error: far from a tie, rint rounds as %.9g
+    plain &= np.abs(scaled - np.floor(scaled) - 0.5) > 1e-6
+    nine = np.where(plain, np.copysign(rounded / _POW10[k], v), 0.0)
+    plain &= nine != np.floor(nine)  # integers: %g writes "5", the float text "5.0"
+    body = _rows(orjson.dumps(np.ascontiguousarray(nine), option=_NUMPY), sep)
+    return _python_rows(body, v, ~plain.all(axis=1), sep, lambda x: "%.9g" % x)
+
+
+def int_rows(values: np.ndarray, sep: bytes = b" ") -> bytes:
+    """Rows of the (N, K) integer ``values``, each value as ``'%d' % value``."""
+    v = np.ascontiguousarray(values, dtype=np.int64)
+    if v.ndim != 2:
+        raise ValueError("values must be 2-D")
+    if v.size == 0:
+        return b"\n" * len(v) if v.shape[1] == 0 else b""
+    return _rows(orjson.dumps(v, option=_NUMPY), sep)
+
+
+def int_pair_rows(values: np.ndarray, pair_sep: bytes, sep: bytes = b" ") -> bytes:
+    """Rows of the (N, K) integer ``values`` with every value written twice, joined by
+    ``pair_sep`` (OBJ's ``f a/a b/b c/c``): ``'%d%s%d' % (i, pair_sep, i)`` joined by ``sep``."""
+    v = np.ascontiguousarray(values, dtype=np.int64)
+    if v.ndim != 2:
+        raise ValueError("values must be 2-D")
+    if v.size == 0:
+        return b"\n" * len(v) if v.shape[1] == 0 else b""
+    if v.min() < 1:  # not met by the writers, whose indices start at 1
+        return _pairs_slow(v, pair_sep, sep)
+    # the second of each pair negated: its "-" marks the comma that becomes pair_sep
+    pairs = np.empty((len(v), 2 * v.shape[1]), dtype=np.int64)
+    pairs[:, 0::2] = v
+    pairs[:, 1::2] = -v
+    body = orjson.dumps(pairs, option=_NUMPY)[2:-2].replace(b"],[", b"\n").replace(b",-", b"\x00")
+    return body.replace(b",", sep).replace(b"\x00", pair_sep) + b"\n"
+
+
+def _pairs_slow(v: np.ndarray, pair_sep: bytes, sep: bytes) -> bytes:
+    """int_pair_rows for any integers, by Python (a value below 1 has no "-" mark of its own)."""
+    tokens = int_rows(v.reshape(-1, 1)).split(b"\n")[:-1]
+    paired = [t + pair_sep + t for t in tokens]
+    k = v.shape[1]
+    return b"".join(sep.join(paired[i:i + k]) + b"\n" for i in range(0, len(paired), k))
+
+
+def prefixed(rows: bytes, prefix: bytes) -> bytes:
+    """``rows`` (each ended by ``\\n``) with ``prefix`` before every row."""
+    if not rows:
+        return rows
+    return prefix + rows[:-1].replace(b"\n", b"\n" + prefix) + b"\n"
+
+
+def _rows(text: bytes, sep: bytes) -> bytes:
+    """orjson's ``[[a,b],[c,d]]`` as ``a<sep>b\\nc<sep>d\\n``."""
+    body = text[2:-2].replace(b"],[", b"\n")
+    if sep != b",":
+        body = body.replace(b",", sep)
+    return body + b"\n"
+
+
+def _python_rows(body: bytes, values: np.ndarray, redo: np.ndarray, sep: bytes,
+                 fmt: Callable[[float], str]) -> bytes:
+    """``body`` with the rows in ``redo`` (and any row holding an exponent) formatted by Python."""
+    if body.find(b"e") >= 0:  # an orjson spelling not foreseen above: those rows by Python too
+        buf = np.frombuffer(body, dtype=np.uint8)
+        ends = np.flatnonzero(buf == ord("\n"))
+        redo = redo.copy()
+        redo[np.searchsorted(ends, np.flatnonzero(buf == ord("e")))] = True
+    rows = np.flatnonzero(redo)
+    if len(rows) == 0:
+        return body
+    lines = body.split(b"\n")
+    for r in rows.tolist():
+        lines[r] = sep.join(fmt(x).encode("ascii") for x in values[r].tolist())
+    return b"\n".join(lines)
