@@ -9,16 +9,21 @@
   scaling (every entropy-coded byte is still read, so a truncated file shows, at a few percent
   of a full decode's cost); a PNG's chunks and CRCs are verified without inflating them. A
   truncated photo is thus skipped like a missing one, before view selection can choose it.
-* **The decode** (:func:`read_photo`, :func:`read_reduced`): JPEG through Pillow with its strict
-  load (a truncated or damaged file raises instead of being filled with grey, which is what
-  OpenCV does, saying so only on stderr); its pixels are libjpeg's, bit-identical to OpenCV's
-  ``imread`` (reduced reads: to ``IMREAD_REDUCED_COLOR_k``). Other formats through OpenCV.
-  EXIF orientation is ignored everywhere, as COLMAP does.
+* **The decode** (:func:`read_photo`, :func:`read_reduced`): a JPEG that ends in its
+  end-of-image marker (so is not truncated) is decoded by OpenCV straight into RGB from the
+  bytes read once (libjpeg-turbo; its fatal errors give no image); any other JPEG (truncated,
+  bytes after the marker) through Pillow's strict load, which raises on a truncated or damaged
+  file instead of filling it with grey, as OpenCV does (saying so only on stderr). Both are
+  libjpeg's pixels, bit-identical to OpenCV's ``imread`` (reduced reads: to
+  ``IMREAD_REDUCED_COLOR_k``); OpenCV's direct RGB output spares Pillow's copy out of its own
+  image memory (12 MP: ~40 ms instead of ~105 ms). Other formats through OpenCV. EXIF
+  orientation is ignored everywhere, as COLMAP does.
 """
 
 from __future__ import annotations
 
 import os
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -161,6 +166,20 @@ def decode(path: str | Path, factor: int = 1) -> np.ndarray:
 
 
 def _decode_jpeg(path: Path, factor: int) -> np.ndarray:
+    try:
+        data = path.read_bytes()
+    except OSError as exc:
+        raise PhotoError(f"{path} could not be read ({exc.strerror}).") from None
+    if data.endswith(_EOI):  # complete: OpenCV (module docstring)
+        import cv2
+
+        image = cv2.imdecode(np.frombuffer(data, dtype=np.uint8), _cv_flags(factor))
+        if image is not None:
+            return _as_rgb(image)
+    return _decode_jpeg_strict(path, factor)
+
+
+def _decode_jpeg_strict(path: Path, factor: int) -> np.ndarray:
     from PIL import Image
 
     try:
@@ -185,17 +204,39 @@ def _decode_jpeg(path: Path, factor: int) -> np.ndarray:
     return np.ascontiguousarray(rgb)
 
 
-_CV_REDUCED = {1: 0, 2: "IMREAD_REDUCED_COLOR_2", 4: "IMREAD_REDUCED_COLOR_4", 8: "IMREAD_REDUCED_COLOR_8"}
+_EOI = b"\xff\xd9"  # a JPEG's end-of-image marker
+
+
+@lru_cache(maxsize=None)
+def _rgb_flag() -> int:
+    """OpenCV's IMREAD_COLOR_RGB (4.11 on: libjpeg writes RGB itself, no BGR-to-RGB pass), or 0."""
+    import cv2
+
+    return int(getattr(cv2, "IMREAD_COLOR_RGB", 0))
+
+
+def _cv_flags(factor: int) -> int:
+    """imread/imdecode flags: colour (RGB where this OpenCV has it) at 1/factor, EXIF ignored."""
+    import cv2
+
+    reduced = {1: 0, 2: cv2.IMREAD_REDUCED_GRAYSCALE_2, 4: cv2.IMREAD_REDUCED_GRAYSCALE_4,
+               8: cv2.IMREAD_REDUCED_GRAYSCALE_8}[factor]  # the scale bits alone
+    return reduced | (_rgb_flag() or cv2.IMREAD_COLOR) | cv2.IMREAD_IGNORE_ORIENTATION
+
+
+def _as_rgb(image: np.ndarray) -> np.ndarray:
+    import cv2
+
+    return image if _rgb_flag() else cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
 
 
 def _decode_opencv(path: Path, factor: int) -> np.ndarray:
     import cv2
 
-    flags = (getattr(cv2, _CV_REDUCED[factor]) if factor > 1 else cv2.IMREAD_COLOR) | cv2.IMREAD_IGNORE_ORIENTATION
-    image = cv2.imread(str(path), flags)
+    image = cv2.imread(str(path), _cv_flags(factor))
     if image is None:
         raise PhotoError(f"{path} could not be read as an image.")
-    return cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
+    return _as_rgb(image)
 
 
 def read_photo(view: View) -> np.ndarray:

@@ -16,6 +16,7 @@ from .cameras.view import View
 from .config.options import CheckOptions
 from .errors import FrontexError, InputFileError
 from .photos import check_photo_paths, photo_problem  # noqa: F401  (photo_problem: re-exported)
+from .texturing.parallel import thread_map
 from .progress import log
 
 
@@ -51,7 +52,8 @@ def _check_photos(views: list[View], images_dir: Path | None, strict: bool, sour
             f"{source}: none of the {len(views)} photo names of the camera model (e.g. '{example}') "
             f"matches a file in {where}. Give the folder the photos were reconstructed from "
             "with --images (COLMAP image names are relative to it and may contain sub-folders).")
-    problems = {v.name: photo_problem(v) for v in views}
+    # libjpeg and zlib release the GIL: the photos are checked on all cores (order kept)
+    problems = dict(zip([v.name for v in views], thread_map(photo_problem, views)))
     bad = [name for name, problem in problems.items() if problem is not None]
     if bad:
         lines = "; ".join(f"{name}: {problems[name]}" for name in bad[:5]) + (" ..." if len(bad) > 5 else "")

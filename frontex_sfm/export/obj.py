@@ -59,7 +59,7 @@ def write_obj(mesh: TexturedMesh, path: Path, *, image_format: str = "png", jpeg
         if len(face_ids) == 0:
             continue
         chunks.append(f"usemtl page{page}\n".encode("ascii"))
-        chunks.append(prefixed(int_pair_rows(m.faces[face_ids] + 1, b"/"), b"f "))  # a/a b/b c/c
+        chunks.append(int_pair_rows(m.faces[face_ids] + 1, b"/", prefix=b"f "))  # f a/a b/b c/c
     # the text first (the pages may still be encoding: EncodedPages), then the images and the
     # material file, then the model: it never names a file that is not there yet
     for page, img_path in image_paths:

@@ -11,8 +11,9 @@ For ``%.9g`` the nine significant digits are found by numpy (``x * 10**k`` round
 row), and ``N / 10**k`` (the float64 nearest to that decimal, one correctly rounded division) is
 written by orjson, whose shortest digits are then exactly those nine, trailing zeros dropped.
 
-Every function returns the rows as bytes, values separated by ``sep``, each row ended by ``\\n``
-(a writer turns ``\\n`` into its own line end with bytes.replace: no number holds one).
+Every function returns the rows as bytes: ``prefix``, the values separated by ``sep``, ``end``
+(``\\n`` by default; a writer may turn it into its own line end with bytes.replace, as no
+number holds one). The separators may hold anything but ``[`` and ``]``.
 """
 
 from __future__ import annotations
@@ -52,26 +53,22 @@ def shared_rows(rows: Callable[[np.ndarray, bytes], bytes], values: np.ndarray, 
     return text
 
 
-def repr_rows(values: np.ndarray, sep: bytes = b" ") -> bytes:
+def repr_rows(values: np.ndarray, sep: bytes = b" ", end: bytes = b"\n", prefix: bytes = b"") -> bytes:
     """Rows of the (N, K) float64 ``values``, each value as ``repr(float)``."""
-    v = np.ascontiguousarray(values, dtype=np.float64)
-    if v.ndim != 2:
-        raise ValueError("values must be 2-D")
+    v = _matrix(values, np.float64)
     if v.size == 0:
-        return b"\n" * len(v) if v.shape[1] == 0 else b""
-    body = _rows(orjson.dumps(v, option=_NUMPY), sep)
+        return (prefix + end) * len(v) if v.shape[1] == 0 else b""
     a = np.abs(v)
     odd = ((a < 1e-4) & (v != 0)) | (a >= 1e16)  # where repr writes an exponent
-    return _python_rows(body, v, odd.any(axis=1), sep, repr)
+    body = _rows(orjson.dumps(v, option=_NUMPY), sep, end, prefix)
+    return _python_rows(body, v, odd.any(axis=1), sep, end, prefix, repr)
 
 
-def g9_rows(values: np.ndarray, sep: bytes = b" ") -> bytes:
+def g9_rows(values: np.ndarray, sep: bytes = b" ", end: bytes = b"\n", prefix: bytes = b"") -> bytes:
     """Rows of the (N, K) float64 ``values``, each value as ``'%.9g' % value``."""
-    v = np.ascontiguousarray(values, dtype=np.float64)
-    if v.ndim != 2:
-        raise ValueError("values must be 2-D")
+    v = _matrix(values, np.float64)
     if v.size == 0:
-        return b"\n" * len(v) if v.shape[1] == 0 else b""
+        return (prefix + end) * len(v) if v.shape[1] == 0 else b""
     a = np.abs(v)
     # %.9g writes a fixed-point number for 1e-4 <= |x| < 1e9 (after rounding to nine digits)
     plain = (a >= 1e-4) & (a < 1e9)
@@ -86,44 +83,37 @@ def g9_rows(values: np.ndarray, sep: bytes = b" ") -> bytes:
     plain &= np.abs(scaled - np.floor(scaled) - 0.5) > 1e-6
     nine = np.where(plain, np.copysign(rounded / _POW10[k], v), 0.0)
     plain &= nine != np.floor(nine)  # integers: %g writes "5", the float text "5.0"
-    body = _rows(orjson.dumps(np.ascontiguousarray(nine), option=_NUMPY), sep)
-    return _python_rows(body, v, ~plain.all(axis=1), sep, lambda x: "%.9g" % x)
+    body = _rows(orjson.dumps(np.ascontiguousarray(nine), option=_NUMPY), sep, end, prefix)
+    return _python_rows(body, v, ~plain.all(axis=1), sep, end, prefix, lambda x: "%.9g" % x)
 
 
-def int_rows(values: np.ndarray, sep: bytes = b" ") -> bytes:
+def int_rows(values: np.ndarray, sep: bytes = b" ", end: bytes = b"\n", prefix: bytes = b"") -> bytes:
     """Rows of the (N, K) integer ``values``, each value as ``'%d' % value``."""
-    v = np.ascontiguousarray(values, dtype=np.int64)
-    if v.ndim != 2:
-        raise ValueError("values must be 2-D")
+    v = _matrix(values, np.int64)
     if v.size == 0:
-        return b"\n" * len(v) if v.shape[1] == 0 else b""
-    return _rows(orjson.dumps(v, option=_NUMPY), sep)
+        return (prefix + end) * len(v) if v.shape[1] == 0 else b""
+    return _rows(orjson.dumps(v, option=_NUMPY), sep, end, prefix)
 
 
-def int_pair_rows(values: np.ndarray, pair_sep: bytes, sep: bytes = b" ") -> bytes:
+def int_pair_rows(values: np.ndarray, pair_sep: bytes, sep: bytes = b" ", end: bytes = b"\n",
+                  prefix: bytes = b"") -> bytes:
     """Rows of the (N, K) integer ``values`` with every value written twice, joined by
     ``pair_sep`` (OBJ's ``f a/a b/b c/c``): ``'%d%s%d' % (i, pair_sep, i)`` joined by ``sep``."""
-    v = np.ascontiguousarray(values, dtype=np.int64)
-    if v.ndim != 2:
-        raise ValueError("values must be 2-D")
+    v = _matrix(values, np.int64)
     if v.size == 0:
-        return b"\n" * len(v) if v.shape[1] == 0 else b""
-    if v.min() < 1:  # not met by the writers, whose indices start at 1
-        return _pairs_slow(v, pair_sep, sep)
+        return (prefix + end) * len(v) if v.shape[1] == 0 else b""
+    if v.min() < 1 or b"," in pair_sep or b"-" in sep + end + prefix:
+        return _pairs_slow(v, pair_sep, sep, end, prefix)  # not met by the writers
     # the second of each pair negated: its "-" marks the comma that becomes pair_sep
     pairs = np.empty((len(v), 2 * v.shape[1]), dtype=np.int64)
     pairs[:, 0::2] = v
     pairs[:, 1::2] = -v
-    body = orjson.dumps(pairs, option=_NUMPY)[2:-2].replace(b"],[", b"\n").replace(b",-", b"\x00")
-    return body.replace(b",", sep).replace(b"\x00", pair_sep) + b"\n"
+    return _rows(orjson.dumps(pairs, option=_NUMPY).replace(b",-", pair_sep), sep, end, prefix)
 
 
-def _pairs_slow(v: np.ndarray, pair_sep: bytes, sep: bytes) -> bytes:
-    """int_pair_rows for any integers, by Python (a value below 1 has no "-" mark of its own)."""
-    tokens = int_rows(v.reshape(-1, 1)).split(b"\n")[:-1]
-    paired = [t + pair_sep + t for t in tokens]
-    k = v.shape[1]
-    return b"".join(sep.join(paired[i:i + k]) + b"\n" for i in range(0, len(paired), k))
+def _pairs_slow(v: np.ndarray, pair_sep: bytes, sep: bytes, end: bytes, prefix: bytes) -> bytes:
+    """int_pair_rows for any integers and separators, by Python."""
+    return b"".join(prefix + sep.join(b"%d%s%d" % (x, pair_sep, x) for x in row) + end for row in v.tolist())
 
 
 def prefixed(rows: bytes, prefix: bytes) -> bytes:
@@ -133,26 +123,39 @@ def prefixed(rows: bytes, prefix: bytes) -> bytes:
     return prefix + rows[:-1].replace(b"\n", b"\n" + prefix) + b"\n"
 
 
-def _rows(text: bytes, sep: bytes) -> bytes:
-    """orjson's ``[[a,b],[c,d]]`` as ``a<sep>b\\nc<sep>d\\n``."""
-    body = text[2:-2].replace(b"],[", b"\n")
+def _matrix(values: np.ndarray, dtype) -> np.ndarray:
+    v = np.ascontiguousarray(values, dtype=dtype)
+    if v.ndim != 2:
+        raise ValueError("values must be 2-D")
+    return v
+
+
+def _rows(text: bytes, sep: bytes, end: bytes, prefix: bytes) -> bytes:
+    """orjson's ``[[a,b],[c,d]]`` as ``<prefix>a<sep>b<end><prefix>c<sep>d<end>``."""
     if sep != b",":
-        body = body.replace(b",", sep)
-    return body + b"\n"
+        text = text.replace(b",", sep)  # "],[" becomes "]<sep>[", told apart by its brackets
+    return prefix + text[2:-2].replace(b"]" + sep + b"[", end + prefix) + end
 
 
-def _python_rows(body: bytes, values: np.ndarray, redo: np.ndarray, sep: bytes,
+def _python_rows(body: bytes, values: np.ndarray, redo: np.ndarray, sep: bytes, end: bytes, prefix: bytes,
                  fmt: Callable[[float], str]) -> bytes:
     """``body`` with the rows in ``redo`` (and any row holding an exponent) formatted by Python."""
-    if body.find(b"e") >= 0:  # an orjson spelling not foreseen above: those rows by Python too
-        buf = np.frombuffer(body, dtype=np.uint8)
-        ends = np.flatnonzero(buf == ord("\n"))
+    has_e = body.find(b"e") >= 0
+    if not has_e and not redo.any():
+        return body
+    # where each row ends: at the last byte of ``end``, which no number holds
+    buf = np.frombuffer(body, dtype=np.uint8)
+    ends = np.flatnonzero(buf == end[-1])
+    if len(ends) != len(values):  # that byte is in sep or prefix too: every row by Python
+        return b"".join(prefix + sep.join(fmt(x).encode("ascii") for x in row) + end for row in values.tolist())
+    if has_e:  # an orjson spelling not foreseen above: those rows by Python too
         redo = redo.copy()
         redo[np.searchsorted(ends, np.flatnonzero(buf == ord("e")))] = True
-    rows = np.flatnonzero(redo)
-    if len(rows) == 0:
-        return body
-    lines = body.split(b"\n")
-    for r in rows.tolist():
-        lines[r] = sep.join(fmt(x).encode("ascii") for x in values[r].tolist())
-    return b"\n".join(lines)
+    starts = np.concatenate([[0], ends + 1])
+    pieces, at = [], 0
+    for r in np.flatnonzero(redo).tolist():
+        pieces += [body[at:int(starts[r])],
+                   prefix + sep.join(fmt(x).encode("ascii") for x in values[r].tolist()) + end]
+        at = int(starts[r + 1])
+    pieces.append(body[at:])
+    return b"".join(pieces)

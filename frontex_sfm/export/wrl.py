@@ -61,7 +61,7 @@ def write_wrl(mesh: TexturedMesh, path: Path, *, image_format: str = "png", jpeg
             continue
         img_path = page_image_path(path, page, ext)
         image_paths.append((page, img_path))
-        index_text = int_rows(m.faces[face_ids], b", ").replace(b"\n", b", -1,\n")
+        index_text = int_rows(m.faces[face_ids], b", ", end=b", -1,\n")
         pieces.append(
             ("Shape {\n"
              "  appearance Appearance {\n"
