@@ -174,27 +174,23 @@ def _write_files(mesh: TexturedMesh, staging: Path, export: ExportOptions, basen
     :mod:`frontex_sfm.cameras.up`) and the export options go into the report (and into
     ``mesh.report``, for the summary), as do the seconds of the export and report stages.
     """
-    from .export import resolve_up, save_textured_mesh
-    from .export.images import EncodedPages
+    from .export import resolve_up
     from .report.provenance import with_export_options
-    from .report.write import write_report_files
-    from .texturing.parallel import resolve_threads
+    from .report.write import ReportRenders
 
     timer = StageTimer()
-    with timer.stage("export"):
-        threads = resolve_threads(getattr(mesh.evidence, "threads", None))
-        up = resolve_up(mesh, export.up)
-        glb_up = resolve_up(mesh, export.up, y_up=export.y_up)
-        files: dict[str, list[Path]] = {}
-        # The pages are encoded on worker threads meanwhile; the text formats go first (their
-        # numbers are made while the pages encode), the GLB, which embeds the pages, last.
-        with EncodedPages(mesh.pages, export.image_format, export.jpeg_quality, threads) as encoded:
-            for fmt in sorted(dict.fromkeys(export.formats), key=lambda f: f == "glb"):
-                files[fmt] = save_textured_mesh(mesh, staging / f"{basename}.{fmt}", image_format=export.image_format,
-                                                jpeg_quality=export.jpeg_quality, unlit=export.unlit,
-                                                up=glb_up if fmt == "glb" else up, encoded=encoded)
-        listed: list[Path] = [p for fmt in export.formats for p in files[fmt]]
+    up = resolve_up(mesh, export.up)
+    glb_up = resolve_up(mesh, export.up, y_up=export.y_up)
+    # report.html's renders run on their own threads while the model files are written
+    renders = ReportRenders(mesh, report=export.report, preview=export.preview, up_choice=glb_up)
+    try:
+        with timer.stage("export"):
+            listed = _export(mesh, staging, export, basename, up, glb_up)
+    except BaseException:
+        renders.close()
+        raise
     report = mesh.report
+
     report["up"] = {**glb_up.as_dict(), "described": _up_summary(glb_up, up, export.formats)}
     if "provenance" in report:
         report["provenance"] = with_export_options(report["provenance"], export, timings)
@@ -202,9 +198,8 @@ def _write_files(mesh: TexturedMesh, staging: Path, export: ExportOptions, basen
     earlier = seconds.pop("export", 0.0) + seconds.pop("report", 0.0)  # an earlier write_outputs of this mesh
     texturing_total = seconds.pop("total", sum(seconds.values()) + earlier) - earlier
     seconds["export"] = round(timer.seconds["export"], 3)
-    extra, report_seconds = write_report_files(mesh, staging, report=export.report, preview=export.preview,
-                                               up_choice=glb_up, files=[p.name for p in listed], report_data=report,
-                                               timings=timings, peak_bytes=timer.peak_bytes)
+    extra, report_seconds = renders.write(staging, files=[p.name for p in listed], report_data=report,
+                                          timings=timings, peak_bytes=timer.peak_bytes)
     listed += extra
     if extra:
         seconds["report"] = round(report_seconds, 3)
@@ -213,6 +208,26 @@ def _write_files(mesh: TexturedMesh, staging: Path, export: ExportOptions, basen
     write_json_atomic(staging / "report.json", written)
     listed.append(staging / "report.json")
     return listed
+
+
+def _export(mesh: TexturedMesh, staging: Path, export: ExportOptions, basename: str, up, glb_up) -> list[Path]:
+    """The model in every format of ``export``; the files written, in the order of its formats.
+
+    The pages are encoded once, on worker threads, meanwhile; the text formats go first (their
+    numbers are made while the pages encode), the GLB, which embeds the pages, last.
+    """
+    from .export import save_textured_mesh
+    from .export.images import EncodedPages
+    from .texturing.parallel import resolve_threads
+
+    threads = resolve_threads(getattr(mesh.evidence, "threads", None))
+    files: dict[str, list[Path]] = {}
+    with EncodedPages(mesh.pages, export.image_format, export.jpeg_quality, threads) as encoded:
+        for fmt in sorted(dict.fromkeys(export.formats), key=lambda f: f == "glb"):
+            files[fmt] = save_textured_mesh(mesh, staging / f"{basename}.{fmt}", image_format=export.image_format,
+                                            jpeg_quality=export.jpeg_quality, unlit=export.unlit,
+                                            up=glb_up if fmt == "glb" else up, encoded=encoded)
+    return [p for fmt in export.formats for p in files[fmt]]
 
 
 def _up_summary(glb_up, up, formats: list[str]) -> str:

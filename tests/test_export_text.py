@@ -12,9 +12,10 @@ from hypothesis.extra import numpy as hnp
 from frontex_sfm.export.text import g9_rows, int_pair_rows, int_rows, prefixed, repr_rows, shared_rows
 
 
-def python_rows(fmt: str, values: np.ndarray, sep: str = " ") -> bytes:
+def python_rows(fmt: str, values: np.ndarray, sep: str = " ", end: str = "\n", prefix: str = "") -> bytes:
     """The reference: every row through Python's ``%`` operator."""
-    return "".join(sep.join(fmt % x for x in row) + "\n" for row in np.asarray(values).tolist()).encode("ascii")
+    return "".join(prefix + sep.join(fmt % x for x in row) + end
+                   for row in np.asarray(values).tolist()).encode("ascii")
 
 
 def hostile_floats(rng: np.random.Generator, n: int) -> np.ndarray:
@@ -37,6 +38,12 @@ def test_float_rows_have_pythons_bytes(seed):
     assert repr_rows(v, b", ") == python_rows("%r", v, ", ")
     assert g9_rows(v) == python_rows("%.9g", v)
     assert g9_rows(v[:, :2], b",") == python_rows("%.9g", v[:, :2], ",")
+    # as the writers use them: their own line ends and prefixes
+    assert repr_rows(v, b" ", b",\n") == python_rows("%r", v, " ", ",\n")
+    assert repr_rows(v, b" ", prefix=b"v ") == python_rows("%r", v, prefix="v ")
+    assert g9_rows(v[:, :2], b" ", b",\n", b"vt ") == python_rows("%.9g", v[:, :2], " ", ",\n", "vt ")
+    # an end whose last byte is also in the separator: still Python's bytes
+    assert repr_rows(v[:1000], b"; ", b";") == python_rows("%r", v[:1000], "; ", ";")
 
 
 @settings(max_examples=200, deadline=None)
@@ -58,10 +65,10 @@ def test_int_rows_of_any_integers(v):
 def test_face_rows_as_the_writers_use_them():
     rng = np.random.default_rng(2)
     faces = rng.integers(0, 3_000_000, (100_000, 3))
-    assert int_rows(faces, b", ").replace(b"\n", b", -1,\n") == \
+    assert int_rows(faces, b", ", end=b", -1,\n") == \
         "".join("%d, %d, %d, -1,\n" % tuple(f) for f in faces.tolist()).encode()
     one = faces + 1
-    assert prefixed(int_pair_rows(one, b"/"), b"f ") == \
+    assert int_pair_rows(one, b"/", prefix=b"f ") == \
         "".join("f %d/%d %d/%d %d/%d\n" % (a, a, b, b, c, c) for a, b, c in one.tolist()).encode()
     assert prefixed(b"", b"v ") == b"" and repr_rows(np.zeros((0, 3))) == b""
 
