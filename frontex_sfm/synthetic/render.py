@@ -129,7 +129,7 @@ class MeshCaster:
                  RayHits(np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3))))
         if n == 0 or self.num_faces == 0:
             return empty
-        query, _ = self._rays.first_hit(origins if single else origins.reshape(-1, 3), d)
+        query = self._rays.first_face(origins if single else origins.reshape(-1, 3), d)
         ray = np.flatnonzero(query >= 0)
         if len(ray) == 0:
             return empty
@@ -436,15 +436,22 @@ def bilinear(image: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
     h, w = img.shape[:2]
     x = np.clip(np.asarray(x, dtype=np.float64), 0.0, w - 1.0)
     y = np.clip(np.asarray(y, dtype=np.float64), 0.0, h - 1.0)
-    x0 = np.minimum(np.floor(x).astype(np.int64), max(w - 2, 0))
-    y0 = np.minimum(np.floor(y).astype(np.int64), max(h - 2, 0))
+    # x, y >= 0 after the clip: truncation is the floor
+    x0 = np.minimum(x.astype(np.int64), max(w - 2, 0))
+    y0 = np.minimum(y.astype(np.int64), max(h - 2, 0))
     x1 = np.minimum(x0 + 1, w - 1)
     y1 = np.minimum(y0 + 1, h - 1)
     fx = (x - x0)[:, None]
     fy = (y - y0)[:, None]
     flat = img.reshape(h * w, -1)  # gathered in its own dtype: no float copy of the whole image
-    top = flat[y0 * w + x0] * (1 - fx) + flat[y0 * w + x1] * fx
-    bot = flat[y1 * w + x0] * (1 - fx) + flat[y1 * w + x1] * fx
+    r0, r1 = y0 * w, y1 * w
+    # the four neighbours in one gather, made float once (exact: the same products as the
+    # image dtype times float64 would give)
+    g = flat.take(np.stack([r0 + x0, r0 + x1, r1 + x0, r1 + x1]), axis=0)
+    g = g.astype(np.result_type(g.dtype, np.float64), copy=False)
+    gx = 1 - fx
+    top = g[0] * gx + g[1] * fx
+    bot = g[2] * gx + g[3] * fx
     return top * (1 - fy) + bot * fy
 
 

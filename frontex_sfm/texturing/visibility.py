@@ -77,6 +77,18 @@ class RayCaster:
         s[s >= np.float32(1e37)] = np.inf  # embreex's "no hit": the initial tfar stays
         return s
 
+    def first_face(self, origins: np.ndarray, directions: np.ndarray) -> np.ndarray:
+        """(N,) int64 index of the first face hit by each ray ``origin + s * direction`` (scene
+        frame, (N, 3) each, or one (3,) origin), -1 for none: :meth:`first_hit` without the
+        float64 ray parameters (for callers that recompute the hit on the face themselves)."""
+        directions = np.asarray(directions, dtype=np.float64).reshape(-1, 3)
+        origins = np.broadcast_to(np.asarray(origins, dtype=np.float64) - self.offset, directions.shape)
+        return self._first_face(origins, directions)
+
+    def _first_face(self, local_origins: np.ndarray, directions: np.ndarray) -> np.ndarray:
+        return np.asarray(self._scene.run(np.ascontiguousarray(local_origins, dtype=np.float32),
+                                          np.ascontiguousarray(directions, dtype=np.float32)), dtype=np.int64)
+
     def first_hit(self, origins: np.ndarray, directions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Cast rays ``origin + s * direction`` (scene frame, (N, 3) each, or one (3,) origin).
 
@@ -86,8 +98,7 @@ class RayCaster:
         """
         directions = np.asarray(directions, dtype=np.float64).reshape(-1, 3)
         origins = np.broadcast_to(np.asarray(origins, dtype=np.float64) - self.offset, directions.shape)
-        face = np.asarray(self._scene.run(np.ascontiguousarray(origins, dtype=np.float32),
-                                          np.ascontiguousarray(directions, dtype=np.float32)), dtype=np.int64)
+        face = self._first_face(origins, directions)
         s = np.full(len(directions), np.inf)
         hit = np.flatnonzero(face >= 0)
         if len(hit):
