@@ -318,3 +318,19 @@ def test_khronos_validator(tmp_path, case):
     assert report["issues"]["numErrors"] == 0, gltf_validator.error_messages(report)
     assert report["issues"]["numWarnings"] == 0, report["issues"]["messages"]
     assert report["info"]["generator"] == "frontex_sfm"
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_glb_vertex_compaction_is_numpys_unique(seed):
+    """The GLB's per-page vertices and renumbered indices, made by counting, are exactly
+    np.unique(faces, return_inverse=True): pages that use few, many, all or no vertices."""
+    from frontex_sfm.export.glb import _compact_indices
+
+    rng = np.random.default_rng(seed)
+    n_vertices = int(rng.integers(1, 5000))
+    for n_faces in (0, 1, 7, 3000):
+        faces = rng.integers(0, n_vertices, (n_faces, 3))
+        used, local = _compact_indices(faces, n_vertices)
+        want_used, want_local = np.unique(faces, return_inverse=True)
+        assert np.array_equal(used, want_used) and np.array_equal(local, want_local.reshape(-1, 3))
+        assert np.array_equal(used[local], faces)

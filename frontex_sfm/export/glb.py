@@ -77,6 +77,17 @@ class _Buffer:
         return len(self.views) - 1
 
 
+def _compact_indices(faces: np.ndarray, n_vertices: int) -> tuple[np.ndarray, np.ndarray]:
+    """The vertices ``faces`` (F, 3) uses, ascending, and the faces renumbered into them: what
+    ``np.unique(faces, return_inverse=True)`` gives, by counting instead of sorting (O(F + V))."""
+    flat = faces.reshape(-1)
+    present = np.zeros(n_vertices, dtype=bool)
+    present[flat] = True
+    used = np.flatnonzero(present)
+    new_index = np.cumsum(present, dtype=np.int64) - 1
+    return used, new_index[flat].reshape(-1, 3)
+
+
 def write_glb(mesh: TexturedMesh, path: Path, *, image_format: str = "png", jpeg_quality: int = 90,
               y_up: bool = False, unlit: bool = True, up: UpChoice | None = None,
               encoded: list[EncodedImage] | None = None) -> list[Path]:
@@ -108,8 +119,7 @@ def write_glb(mesh: TexturedMesh, path: Path, *, image_format: str = "png", jpeg
         if len(face_ids) == 0:
             continue  # an empty page would only be an unused image
         page_faces = m.faces[face_ids]
-        used, local = np.unique(page_faces, return_inverse=True)
-        local = local.reshape(-1, 3)
+        used, local = _compact_indices(page_faces, len(m.vertices))
         pos = np.ascontiguousarray(offsets[used])
         # 65535 is the primitive-restart value, not allowed as an index in glTF
         index_dtype, index_type = ((np.uint16, _UNSIGNED_SHORT) if len(used) <= 65535
