@@ -117,8 +117,13 @@ class ModelRenderer:
         views, maps = self.evidence.views, self.evidence.depth_maps
         for k in range(cand.shape[1]):
             todo = np.flatnonzero(~seen_by_any & (cand[:, k] >= 0))
-            for v in np.unique(cand[todo, k]).tolist():
-                sel = todo[cand[todo, k] == v]
+            # the entries grouped by photo with one stable sort (each group in todo's order)
+            photo = cand[todo, k]
+            order = np.argsort(photo, kind="stable")
+            cuts = np.flatnonzero(np.diff(photo[order])) + 1
+            for group in np.split(order, cuts) if len(order) else []:
+                v = int(photo[group[0]])
+                sel = todo[group]
                 vis, _ = points_visible(views[v], maps[v], points[hit[sel]], self.evidence.depth_tolerance)
                 seen_by_any[sel[vis]] = True
         texel_unseen = np.zeros(face.shape, dtype=bool)

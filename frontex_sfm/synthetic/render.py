@@ -292,8 +292,12 @@ def _render(caster: MeshCaster, view: View, supersample: int, shader: Shader,
             nearer = eh.distance < scene_dist[eray]
             col[eray[nearer]] = ex_colour[eh.face[nearer]]
             valid[eray[nearer]] = True
-        img[r0:r1] = col.reshape(r1 - r0, w, s * s, 3).mean(axis=2)
-        mask[r0:r1] = valid.reshape(r1 - r0, w, s * s).all(axis=2)
+        if s == 1:  # one sample per pixel: the box filter is the sample itself
+            img[r0:r1] = col.reshape(r1 - r0, w, 3)
+            mask[r0:r1] = valid.reshape(r1 - r0, w)
+        else:
+            img[r0:r1] = col.reshape(r1 - r0, w, s * s, 3).mean(axis=2)
+            mask[r0:r1] = valid.reshape(r1 - r0, w, s * s).all(axis=2)
 
     _run_chunks(h, w * s * s, work, threads)
     return img, mask
@@ -485,6 +489,10 @@ def render_textured(vertices: np.ndarray, faces: np.ndarray, corner_uvs: np.ndar
 
     def shader(h: RayHits) -> tuple[np.ndarray, np.ndarray]:
         uv = np.einsum("nk,nkj->nj", h.bary, cuv[h.face])
+        if len(pages) == 1:  # every face on the one page
+            ph, pw = pages[0].shape[:2]
+            col = bilinear(pages[0], uv[:, 0] * pw - 0.5, uv[:, 1] * ph - 0.5)[:, :3] / 255.0
+            return col, np.isfinite(uv).all(axis=1)
         page = fpage[h.face]
         col = np.empty((len(uv), 3))
         for p in np.unique(page):
