@@ -28,6 +28,7 @@ Texel conventions: see atlas.py (texel (i, j) centre at (i + 0.5, j + 0.5), y do
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field
 
 import cv2
@@ -67,6 +68,8 @@ class BakeResult:
         skipped_photos: names of photos that could not be read.
         unseen_area: surface no photo sees, scene units squared (per face: its area times the
             share of its texels no photo sees).
+        seconds: wall seconds of the parts (rasterise, choose, paint, seam offsets, fill, gutter),
+            for benchmarks/bench_baking.py; cpu_seconds: the process's CPU seconds of each.
     """
 
     pages: list[np.ndarray]
@@ -77,6 +80,8 @@ class BakeResult:
     texels_per_view: np.ndarray | None = None
     skipped_photos: list[str] = field(default_factory=list)
     unseen_area: float = 0.0
+    seconds: dict[str, float] = field(default_factory=dict)
+    cpu_seconds: dict[str, float] = field(default_factory=dict)
 
 
 def face_affine_maps(vertices: np.ndarray, faces: np.ndarray, corner_texel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -360,6 +365,7 @@ class _Baker:
         self.order: list[np.ndarray] = []  # per page: texels sorted by view_of
         self.bounds: list[np.ndarray] = []  # per page: start of each photo's texels in order
         self._edges: dict[int, np.ndarray] = {}
+        self.photo_seconds: dict[int, tuple[float, float]] = {}  # photo -> (decode, pyramid) seconds
 
     # ------------------------------------------------------------------ visibility pass
     def test(self, job: tuple[int, int, list[np.ndarray]]) -> list[tuple[np.ndarray, np.ndarray]]:
@@ -449,14 +455,17 @@ class _Baker:
         if self.texels_of(v) == 0:
             return None
         view = self.views[v]
+        t0 = time.perf_counter()
         try:
             photo = read_photo(view)
         except FrontexError as exc:
             if self.strict:
                 raise
             return exc
+        t1 = time.perf_counter()
         pyramid = build_pyramid(photo)
         del photo
+        self.photo_seconds[v] = (t1 - t0, time.perf_counter() - t1)
         per_page = [self.order[p][self.bounds[p][v + 1]:self.bounds[p][v + 2]] for p in range(len(self.pages))]
         maps = _PhotoMaps(view, self.A, self.b, self.origin, self.G)
         out = []
@@ -499,15 +508,28 @@ def bake(vertices: np.ndarray, faces: np.ndarray, atlas: Atlas, candidates: View
         raise ValueError(f"unseen_fill must be one of {UNSEEN_FILL}")
     baker = _Baker(vertices, faces, atlas, candidates, views, depth_maps, depth_tolerance, min_angle_cos,
                    correction, blend, strict)
+    seconds: dict[str, float] = {}
+    cpu_seconds: dict[str, float] = {}
+    clock = [time.perf_counter(), time.process_time()]
+
+    def lap(part: str) -> None:
+        now = [time.perf_counter(), time.process_time()]
+        seconds[part] = seconds.get(part, 0.0) + now[0] - clock[0]
+        cpu_seconds[part] = cpu_seconds.get(part, 0.0) + now[1] - clock[1]
+        clock[:] = now
+
     for page_index, size in enumerate(atlas.page_sizes):
         log.info("page %d/%d: rasterising %dx%d texels", page_index + 1, len(atlas.page_sizes), size[0], size[1])
         baker.pages.append(_page_texels(atlas, page_index))
     n_texels = sum(len(p.lin) for p in baker.pages)
     log.info("baking: %d chart texels; testing them against %d photo(s) (depth maps, silhouettes)",
              n_texels, len(views))
+    lap("rasterise")
     fallback, silhouette = baker.choose(threads)
+    lap("choose")
     result = BakeResult(pages=[], texels_per_view=np.zeros(len(views), dtype=np.int64),
-                        texels_fallback=fallback, texels_silhouette=silhouette)
+                        texels_fallback=fallback, texels_silhouette=silhouette, seconds=seconds,
+                        cpu_seconds=cpu_seconds)
     colours = [np.zeros((len(p.lin), 3), dtype=np.float32) for p in baker.pages]
     painted = [np.zeros(len(p.lin), dtype=bool) for p in baker.pages]
     for v, out in enumerate(thread_map(baker.paint, range(len(views)), threads)):
@@ -524,12 +546,17 @@ def bake(vertices: np.ndarray, faces: np.ndarray, atlas: Atlas, candidates: View
         log.info("%s: %d texels", name, n)
         result.texels_per_view[v] = n
         result.texels_painted += n
+    lap("paint")
+    # Thread seconds (summed over the photos, not wall): the floor of the painting part.
+    seconds["(decode, summed)"] = sum(d for d, _ in baker.photo_seconds.values())
+    seconds["(pyramid, summed)"] = sum(p for _, p in baker.photo_seconds.values())
     if blend is not None:
         blend.solve()
         corner_offset = blend.face_corner_offsets()
         for p, page in enumerate(baker.pages):
             _add_seam_offsets(colours[p], page, baker.view_of[p], atlas.corner_texel, corner_offset,
                               candidates.view[:, 0])
+        lap("seam offsets")
     area = 0.5 * np.linalg.norm(np.cross(vertices[faces[:, 1]] - vertices[faces[:, 0]],
                                          vertices[faces[:, 2]] - vertices[faces[:, 0]]), axis=1)
     lone: list[np.ndarray] = []
@@ -548,7 +575,7 @@ def bake(vertices: np.ndarray, faces: np.ndarray, atlas: Atlas, candidates: View
         texels_of_face += np.bincount(page.face, minlength=len(faces))
         unseen_of_face += np.bincount(page.face[no_photo], minlength=len(faces))
         result.pages.append(_finish_page(page, colours[p], painted[p], no_photo, atlas.chart_of_face, lone_colour,
-                                         unseen_fill, unseen_colour))
+                                         unseen_fill, unseen_colour, lap))
     result.texels_unseen -= silhouette
     result.unseen_area = float(np.sum(area * unseen_of_face / np.maximum(texels_of_face, 1)))
     return result
@@ -595,7 +622,8 @@ def _lone_chart_colours(faces: np.ndarray, area: np.ndarray, pages: list[_Page],
 
 
 def _finish_page(page: _Page, colours: np.ndarray, painted: np.ndarray, no_photo: np.ndarray,
-                 chart_of_face: np.ndarray, lone_colour, unseen_fill: str, unseen_colour) -> np.ndarray:
+                 chart_of_face: np.ndarray, lone_colour, unseen_fill: str, unseen_colour,
+                 lap=lambda part: None) -> np.ndarray:
     """The page as (H, W, 3) uint8: painted texels, holes filled within their charts (fill.py),
     charts without any painted texel one flat colour each (``lone_colour()``), unseen texels marked
     with ``unseen_colour`` for "mark", the rest of the page filled outward from the charts."""
@@ -616,9 +644,12 @@ def _finish_page(page: _Page, colours: np.ndarray, painted: np.ndarray, no_photo
     if unseen_fill == "mark":
         flat[page.lin[no_photo]] = np.asarray(unseen_colour, dtype=np.uint8)
     del chart_map
+    lap("fill")
     on_chart = np.zeros((height, width), dtype=bool)
     on_chart.reshape(-1)[page.lin] = True
-    return fill_outward(image, on_chart)
+    image = fill_outward(image, on_chart)
+    lap("gutter")
+    return image
 
 
 def _add_seam_offsets(colour: np.ndarray, page: _Page, view_of: np.ndarray, corner_texel: np.ndarray,
