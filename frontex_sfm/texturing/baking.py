@@ -297,14 +297,19 @@ class _PhotoMaps:
     """
 
     def __init__(self, view: View, A: np.ndarray, b: np.ndarray, origin: tuple[np.ndarray, np.ndarray],
-                 G: np.ndarray):
+                 G: np.ndarray, faces: np.ndarray):
+        """``faces``: (n,) the faces whose texels will be asked for (only their maps are made)."""
         self.view = view
-        self.ox, self.oy = origin
         self.pinhole = view.is_pinhole
+        faces = np.asarray(faces, dtype=np.int64)
+        self.row = np.full(len(A), -1, dtype=np.int32)  # face -> column of the tables below
+        self.row[faces] = np.arange(len(faces), dtype=np.int32)
+        self.ox, self.oy = origin[0][faces], origin[1][faces]
         if self.pinhole:
             P = view.K @ np.concatenate([view.R, view.t[:, None]], axis=1)
-            n = G.shape[1] // 3
-            self.coef = np.ascontiguousarray((P @ G).reshape(3, n, 3).transpose(0, 2, 1).reshape(9, n),
+            n = len(faces)
+            cols = (faces[:, None] * 3 + np.arange(3)).ravel()
+            self.coef = np.ascontiguousarray((P @ G[:, cols]).reshape(3, n, 3).transpose(0, 2, 1).reshape(9, n),
                                              dtype=np.float32)
         else:
             self.A, self.b = A, b
@@ -314,10 +319,11 @@ class _PhotoMaps:
         NaN where the model cannot project) of texel sample points (px, py) of faces ``face``, and
         with ``footprint`` their footprint (photo pixels per texel, the longer column of the map's
         Jacobian), else None."""
-        dx = px - self.ox[face]
-        dy = py - self.oy[face]
+        r = self.row[face]
+        dx = px - self.ox[r]
+        dy = py - self.oy[r]
         if self.pinhole:
-            c = self.coef[:, face]
+            c = self.coef[:, r]
             mz = c[6] * dx + c[7] * dy + c[8]
             with np.errstate(divide="ignore", invalid="ignore"):
                 inv = np.float32(1.0) / mz
@@ -381,7 +387,7 @@ class _Baker:
         inv_sx, inv_sy = np.float32(1.0 / dm.scale[0]), np.float32(1.0 / dm.scale[1])
         keep_z = np.float32(1.0 - self.depth_tolerance)
         face_ids = np.flatnonzero(self.candidates.view[:, rank] == v)
-        maps = _PhotoMaps(view, self.A, self.b, self.origin, self.G)
+        maps = _PhotoMaps(view, self.A, self.b, self.origin, self.G, face_ids)
         # Margin around silhouettes: EDGE_MARGIN depth-map pixels plus the radius of the sample's
         # filter (half its footprint: the photo's pixels per unit on the face over the texels').
         margin = np.zeros(len(self.faces), dtype=np.float32)
@@ -467,7 +473,8 @@ class _Baker:
         del photo
         self.photo_seconds[v] = (t1 - t0, time.perf_counter() - t1)
         per_page = [self.order[p][self.bounds[p][v + 1]:self.bounds[p][v + 2]] for p in range(len(self.pages))]
-        maps = _PhotoMaps(view, self.A, self.b, self.origin, self.G)
+        maps = _PhotoMaps(view, self.A, self.b, self.origin, self.G,
+                          np.unique(np.concatenate([page.face[i] for page, i in zip(self.pages, per_page)])))
         out = []
         for page, idx_all in zip(self.pages, per_page):
             colours = np.zeros((len(idx_all), 3), dtype=np.float32)
