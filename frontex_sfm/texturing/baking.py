@@ -38,17 +38,17 @@ from .atlas import Atlas
 from ..cameras.view import View, cam_to_img, world_to_cam
 from .. import photos
 from ..errors import FrontexError
-from ..progress import log
+from ..progress import Progress, log
 from .adjacency import face_adjacency
 from .fill import fill_holes, fill_outward
 from .parallel import thread_map
-from .sampling import barycentric, build_pyramid, sample_pyramid, sample_trilinear  # noqa: F401 (re-exported)
+from .sampling import barycentric, build_pyramid, sample_pyramid, sample_pyramid_parts, sample_trilinear  # noqa: F401 (re-exported)
 from .silhouettes import EDGE_MARGIN, edge_distance
 from .view_selection import ViewCandidates
 from .visibility import DepthMap
 
 RASTER_CHUNK = 8_000_000  # candidate texels per rasterisation chunk (bounds memory)
-SAMPLE_CHUNK = 65_536  # texels per sampling chunk (fixed: chunking never depends on the thread count)
+SAMPLE_CHUNK = 262_144  # texels per sampling chunk (fixed: chunking never depends on the thread count)
 UNSEEN_FILL = ("smooth", "flat", "mark")
 
 
@@ -122,6 +122,12 @@ def rasterize_page(corner_texel: np.ndarray, face_ids: np.ndarray, size: tuple[i
     map rather than left to the gutter fill. Texels whose centre lies inside a face take that
     face; the others (border texels) take any face whose triangle their square overlaps.
 
+    Scanline spans: with each edge as a signed distance ``d_k = a x + b y + c`` (positive
+    inside), a texel row's centres inside the face form one run of x, bounded by the edges with
+    ``a > 0`` (from below) and ``a < 0`` (from above); the texels whose square reaches the face
+    (``d_k >= -m_k`` at the centre, ``m_k`` the half-diagonal reach of the square along the
+    edge's normal) form a wider run. So the work is per face and row, then one index per texel.
+
     Args:
         corner_texel: (Fp, 3, 2) texel coordinates of the page's faces.
         face_ids: (Fp,) ids written into the map.
@@ -132,52 +138,127 @@ def rasterize_page(corner_texel: np.ndarray, face_ids: np.ndarray, size: tuple[i
         their face (their sample point must be clamped onto the face).
     """
     width, height = size
+    face_map, border, _ = _rasterize(corner_texel, face_ids, size)
+    return face_map.reshape(height, width), border.reshape(height, width)
+
+
+def _rasterize(corner_texel: np.ndarray, face_ids: np.ndarray, size: tuple[int, int]):
+    """:func:`rasterize_page` as flat (H * W,) maps, and the runs of texels each face's square
+    reaches, in face order: a list of (start (R,), count (R,), face id (R,)) per chunk."""
+    width, height = size
+    runs = []
     face_map = np.full(width * height, -1, dtype=np.int32)
     border_face = np.full(width * height, -1, dtype=np.int32)
-    p = corner_texel.astype(np.float64)
+    # Per-face work on 1-D columns (corner k's x and y): numpy is slow along axes of length 3.
+    px = [np.ascontiguousarray(corner_texel[:, k, 0], dtype=np.float64) for k in range(3)]
+    py = [np.ascontiguousarray(corner_texel[:, k, 1], dtype=np.float64) for k in range(3)]
     # Texel squares [i, i+1) that meet the triangle's bounding box.
-    lo = np.clip(np.floor(p.min(axis=1)).astype(np.int64), 0, [width, height])
-    hi = np.clip(np.ceil(p.max(axis=1)).astype(np.int64), 0, [width, height])
-    nx, ny = np.maximum(hi[:, 0] - lo[:, 0], 0), np.maximum(hi[:, 1] - lo[:, 1], 0)
-    count = nx * ny
-    # Edge k as a signed distance d_k(x, y) = a x + b y + c, positive inside, and the margin m_k
-    # by which a texel's square reaches past the edge: per face (F, 3, 4) = [a, b, c, m].
-    e = np.stack([p[:, 1] - p[:, 0], p[:, 2] - p[:, 1], p[:, 0] - p[:, 2]], axis=1)  # (F, 3, 2)
-    orient = np.sign(e[:, 0, 0] * e[:, 2, 1] - e[:, 0, 1] * e[:, 2, 0])  # -cross(e0, -e2)
-    n = np.stack([-e[:, :, 1], e[:, :, 0]], axis=2) * -orient[:, None, None]
-    n /= np.maximum(np.linalg.norm(n, axis=2, keepdims=True), 1e-12)
-    c = -np.einsum("fkd,fkd->fk", n, p)
-    coef = np.concatenate([n, c[:, :, None], 0.5 * np.abs(n).sum(axis=2, keepdims=True)], axis=2).astype(np.float32)
-    # Faces grouped by the size of their texel bounding box: each group is one broadcast over
-    # (faces, rows, columns), with no per-texel gathers.
-    size_key = nx * (int(ny.max(initial=0)) + 1) + ny
-    order = np.argsort(size_key, kind="stable")
-    bounds = np.flatnonzero(np.diff(size_key[order])) + 1
-    for group in np.split(order, bounds):
-        gx, gy = int(nx[group[0]]), int(ny[group[0]])
-        if gx == 0 or gy == 0:
+    x_lo = np.clip(np.floor(np.minimum(np.minimum(px[0], px[1]), px[2])), 0, width)
+    x_hi = np.clip(np.ceil(np.maximum(np.maximum(px[0], px[1]), px[2])), 0, width)
+    y_lo = np.clip(np.floor(np.minimum(np.minimum(py[0], py[1]), py[2])), 0, height)
+    y_hi = np.clip(np.ceil(np.maximum(np.maximum(py[0], py[1]), py[2])), 0, height)
+    ny = np.maximum(y_hi - y_lo, 0).astype(np.int64)
+    nx = np.maximum(x_hi - x_lo, 0).astype(np.int64)
+    # Edge k (corner k to k + 1) as d_k = a x + b y + c, positive inside, (a, b) a unit normal;
+    # a texel square reaches m_k = (|a| + |b|) / 2 past the edge from its centre.
+    ex = [px[(k + 1) % 3] - px[k] for k in range(3)]
+    ey = [py[(k + 1) % 3] - py[k] for k in range(3)]
+    orient = np.sign(ex[0] * ey[2] - ey[0] * ex[2])  # -cross(e0, -e2)
+    # Per edge, the run's bound in a row of centre yc is x - 0.5 = q yc + r: a lower bound where
+    # a > 0, an upper one where a < 0 (the other kind gets q = 0, r = -+inf). Edges with a = 0
+    # (|a| < 1e-9) bound the rows instead: b yc + c + reach >= 0, b = +-1.
+    columns = {"x0": x_lo, "x1": x_hi - 1.0}
+    row_first = {"in": y_lo.copy(), "touch": y_lo.copy()}
+    row_last = {"in": y_hi - 1.0, "touch": y_hi - 1.0}
+    for k in range(3):
+        a, b = ey[k] * orient, -ex[k] * orient
+        norm = np.maximum(np.hypot(a, b), 1e-12)
+        a /= norm
+        b /= norm
+        c = -(a * px[k] + b * py[k])
+        m = 0.5 * (np.abs(a) + np.abs(b))
+        flat = np.abs(a) < 1e-9
+        lower, upper = a >= 1e-9, a <= -1e-9
+        safe = np.where(flat, 1.0, a)
+        q = -b / safe
+        columns[f"qL{k}"] = np.where(lower, q, 0.0)
+        columns[f"qU{k}"] = np.where(upper, q, 0.0)
+        for name, reach in (("in", 0.0), ("touch", m)):
+            r = -(c + reach) / safe - 0.5
+            columns[f"rL{name}{k}"] = np.where(lower, r, -np.inf)
+            columns[f"rU{name}{k}"] = np.where(upper, r, np.inf)
+            if flat.any():
+                y_edge = -(c + reach) / np.where(flat, b, 1.0) - 0.5
+                row_first[name] = np.where(flat & (b > 0), np.maximum(row_first[name], np.ceil(y_edge)), row_first[name])
+                row_last[name] = np.where(flat & (b < 0), np.minimum(row_last[name], np.floor(y_edge)), row_last[name])
+    for name in ("in", "touch"):
+        columns["row0" + name], columns["row1" + name] = row_first[name], row_last[name]
+    y_lo = y_lo.astype(np.int64)
+    # Chunks of faces whose bounding boxes hold at most RASTER_CHUNK texels (bounds memory).
+    cum = np.cumsum(nx * ny)
+    cuts = np.searchsorted(cum, np.arange(RASTER_CHUNK, int(cum[-1]) if len(cum) else 0, RASTER_CHUNK))
+    for idx in np.split(np.arange(len(corner_texel)), np.unique(cuts)):
+        if len(idx) == 0:
             continue
-        per_chunk = max(1, RASTER_CHUNK // (gx * gy))
-        for g0 in range(0, len(group), per_chunk):
-            idx = group[g0:g0 + per_chunk]
-            ix = lo[idx, 0][:, None, None] + np.arange(gx, dtype=np.int64)[None, None, :]  # (n, 1, gx)
-            iy = lo[idx, 1][:, None, None] + np.arange(gy, dtype=np.int64)[None, :, None]  # (n, gy, 1)
-            cx, cy = (ix + 0.5).astype(np.float32), (iy + 0.5).astype(np.float32)
-            k = coef[idx][:, :, None, None, :]  # (n, 3, 1, 1, 4)
-            inside = np.ones((len(idx), gy, gx), dtype=bool)
-            touch = np.ones((len(idx), gy, gx), dtype=bool)
-            for e_k in range(3):
-                d = k[:, e_k, ..., 0] * cx + k[:, e_k, ..., 1] * cy + k[:, e_k, ..., 2]
-                inside &= d >= 0
-                touch &= d >= -k[:, e_k, ..., 3]
-            lin = iy * width + ix  # (n, gy, gx)
-            fid = np.broadcast_to(face_ids[idx][:, None, None], lin.shape)
-            face_map[lin[inside]] = fid[inside]
-            edge = touch & ~inside
-            border_face[lin[edge]] = fid[edge]
+        rows = ny[idx]
+        sl = slice(int(idx[0]), int(idx[-1]) + 1)
+
+        def col(key):  # a per-face column expanded to the chunk's (face, texel row) pairs
+            return np.repeat(columns[key][sl], rows)
+
+        y = np.arange(int(rows.sum()), dtype=np.int64) - np.repeat(np.cumsum(rows) - rows - y_lo[sl], rows)
+        yc = y + 0.5
+        qL = [col(f"qL{k}") for k in range(3)]
+        qU = [col(f"qU{k}") for k in range(3)]
+        spans = []
+        for name in ("in", "touch"):
+            first = np.maximum(np.maximum(qL[0] * yc + col(f"rL{name}0"), qL[1] * yc + col(f"rL{name}1")),
+                               qL[2] * yc + col(f"rL{name}2"))
+            first = np.maximum(np.ceil(first, out=first), col("x0"))
+            last = np.minimum(np.minimum(qU[0] * yc + col(f"rU{name}0"), qU[1] * yc + col(f"rU{name}1")),
+                              qU[2] * yc + col(f"rU{name}2"))
+            last = np.minimum(np.floor(last, out=last), col("x1"))
+            last[(y < col("row0" + name)) | (y > col("row1" + name))] = -1.0
+            spans.append((first.astype(np.int64), np.maximum(last, first - 1).astype(np.int64)))
+        (i0, i1), (t0, t1) = spans
+        start = y * width
+        fid = np.repeat(face_ids[sl].astype(np.int32), rows)
+        inside = i1 >= i0
+        # Inside runs, then the border runs on either side of them (the whole touch run where
+        # no centre is inside).
+        count = i1 - i0 + 1
+        face_map[_expand_runs(start + i0, count)] = np.repeat(fid, count)
+        count = np.maximum(np.where(inside, np.minimum(i0 - 1, t1), t1) - t0 + 1, 0)
+        border_face[_expand_runs(start + t0, count)] = np.repeat(fid, count)
+        right_start = np.maximum(i1 + 1, t0)
+        count = np.where(inside, np.maximum(t1 - right_start + 1, 0), 0)
+        border_face[_expand_runs(start + right_start, count)] = np.repeat(fid, count)
+        runs.append((start + t0, np.maximum(t1 - t0 + 1, 0), fid))
     border = (face_map < 0) & (border_face >= 0)
     face_map[border] = border_face[border]
-    return face_map.reshape(height, width), border.reshape(height, width)
+    return face_map, border, runs
+
+
+def _owned_texels(face_map: np.ndarray, runs) -> tuple[np.ndarray, np.ndarray]:
+    """(lin, face) int32 of every texel of the page in the order of the faces (and, within a
+    face, rows and columns): each texel lies in the run of every face whose square reaches it,
+    and is kept in the run of the face that owns it in ``face_map``."""
+    lins, faces = [], []
+    for start, count, fid in runs:
+        lin = _expand_runs(start, count)
+        face = np.repeat(fid, count)
+        keep = face_map[lin] == face
+        lins.append(lin[keep].astype(np.int32))
+        faces.append(face[keep])
+    if not lins:
+        return np.zeros(0, dtype=np.int32), np.zeros(0, dtype=np.int32)
+    return np.concatenate(lins), np.concatenate(faces)
+
+
+def _expand_runs(start: np.ndarray, count: np.ndarray) -> np.ndarray:
+    """Runs of consecutive indices ``start[r] .. start[r] + count[r] - 1`` as one index array."""
+    offsets = np.cumsum(count) - count
+    return np.repeat(start - offsets, count) + np.arange(int(count.sum()), dtype=np.int64)
 
 
 def clamp_to_triangles(p: np.ndarray, tri: np.ndarray) -> np.ndarray:
@@ -259,93 +340,157 @@ def fill_empty(page: np.ndarray, painted: np.ndarray) -> np.ndarray:
 
 @dataclass
 class _Page:
-    """The chart texels of one page, in raster order."""
+    """The chart texels of one page, grouped by their face's best photo, then by face.
+
+    The texels whose face's best photo is v are one slice ``texel_start[v + 1]:texel_start[v + 2]``
+    (photo -1, faces no photo sees, first), and their faces ``faces[face_start[v + 1]:face_start[v + 2]]``
+    in the same order, ``counts`` texels each: per-face values reach those texels by np.repeat
+    (sequential), not by a gather per texel.
+    """
 
     size: tuple[int, int]
-    lin: np.ndarray  # (N,) int64 texel index y * W + x
-    face: np.ndarray  # (N,) int64
+    lin: np.ndarray  # (N,) int32 texel index y * W + x
+    face: np.ndarray  # (N,) int32
     px: np.ndarray  # (N,) float32 sample point (texel centre, or clamped onto its face)
     py: np.ndarray
+    faces: np.ndarray  # (Fp,) int64 the page's faces, in the order of their texels
+    counts: np.ndarray  # (Fp,) int64 texels of each
+    face_start: np.ndarray  # (n_views + 2,) start of each best photo's faces in ``faces``
+    texel_start: np.ndarray  # (n_views + 2,) start of each best photo's texels
+
+    def best_slice(self, v: int) -> tuple[slice, slice]:
+        """(texels, faces) whose face's best photo is v."""
+        return (slice(int(self.texel_start[v + 1]), int(self.texel_start[v + 2])),
+                slice(int(self.face_start[v + 1]), int(self.face_start[v + 2])))
 
 
-def _page_texels(atlas: Atlas, page_index: int) -> _Page:
+def _page_texels(atlas: Atlas, page_index: int, best: np.ndarray, n_views: int) -> _Page:
     size = atlas.page_sizes[page_index]
     on_page = np.flatnonzero(atlas.face_page == page_index)
-    face_map, border_map = rasterize_page(atlas.corner_texel[on_page], on_page.astype(np.int32), size)
-    rows, cols = np.nonzero(face_map >= 0)
-    lin = rows * size[0] + cols
-    face = face_map.ravel()[lin].astype(np.int64)
-    border = np.flatnonzero(border_map.ravel()[lin])
-    del face_map, border_map
-    px = cols.astype(np.float32) + np.float32(0.5)
-    py = rows.astype(np.float32) + np.float32(0.5)
+    on_page = on_page[np.argsort(best[on_page], kind="stable")]  # by best photo, then face id
+    face_map, border_map, runs = _rasterize(atlas.corner_texel[on_page], on_page.astype(np.int32), size)
+    lin, face = _owned_texels(face_map, runs)
+    del face_map, runs
+    border = np.flatnonzero(border_map[lin])
+    del border_map
+    width = size[0]
+    px = (lin % width).astype(np.float32) + np.float32(0.5)
+    py = (lin // width).astype(np.float32) + np.float32(0.5)
     if len(border):
         p = clamp_to_triangles(np.stack([px[border], py[border]], axis=1).astype(np.float64),
                                atlas.corner_texel[face[border]])
         px[border], py[border] = p[:, 0], p[:, 1]
-    return _Page(size=size, lin=lin, face=face, px=px, py=py)
+    counts = np.bincount(face, minlength=len(best))[on_page]
+    photo_of_face = best[on_page].astype(np.int64)
+    face_start = _bounds(photo_of_face, n_views)
+    texel_start = np.concatenate([[0], np.cumsum(counts)])[face_start]
+    return _Page(size=size, lin=lin, face=face, px=px, py=py, faces=on_page, counts=counts,
+                 face_start=face_start, texel_start=texel_start)
 
 
 class _PhotoMaps:
-    """Texel -> photo maps of all faces in one photo.
+    """Texel -> photo maps of some faces in one photo.
 
     Pinhole photos: each face's homography ``K [R | t] G_f`` with ``G_f = [[A_f, A_f o_f + b_f],
     [0, 0, 1]]``, the face's texel -> scene map shifted to its first corner o_f (so that the
-    texel offsets p - o are small and float32 keeps about 1e-4 pixels): one (3, 4) x (4, 3F)
-    product for all faces, kept as (9, F) float32 coefficients; the homogeneous third coordinate
-    is the camera-frame depth. Other photos: the 3D point through the camera model (float64).
+    texel offsets p - o are small and float32 keeps about 1e-4 pixels), kept as 9 float32
+    coefficients per face; the homogeneous third coordinate is the camera-frame depth. Other
+    photos: the 3D point through the camera model (float64).
+
+    Per-texel values come either from runs of whole faces (``counts`` texels per face, in the
+    order of ``faces``: :meth:`project` with ``counts``) or per texel (``face``: a gather).
     """
 
-    def __init__(self, view: View, A: np.ndarray, b: np.ndarray, origin: tuple[np.ndarray, np.ndarray],
-                 G: np.ndarray, faces: np.ndarray):
-        """``faces``: (n,) the faces whose texels will be asked for (only their maps are made)."""
+    def __init__(self, view: View, baker: "_Baker", faces: np.ndarray, extra: dict | None = None):
+        """``faces``: (n,) the faces whose texels will be asked for; ``extra``: more per-face
+        columns (F,) to carry along, e.g. the silhouette margin."""
         self.view = view
         self.pinhole = view.is_pinhole
-        faces = np.asarray(faces, dtype=np.int64)
-        self.row = np.full(len(A), -1, dtype=np.int32)  # face -> column of the tables below
-        self.row[faces] = np.arange(len(faces), dtype=np.int32)
-        self.ox, self.oy = origin[0][faces], origin[1][faces]
+        self.faces = faces = np.asarray(faces, dtype=np.int64)
+        self.row = None
+        self.baker = baker
+        ox, oy = baker.origin
+        self.cols = {"ox": ox[faces], "oy": oy[faces]}
         if self.pinhole:
             P = view.K @ np.concatenate([view.R, view.t[:, None]], axis=1)
-            n = len(faces)
-            cols = (faces[:, None] * 3 + np.arange(3)).ravel()
-            self.coef = np.ascontiguousarray((P @ G[:, cols]).reshape(3, n, 3).transpose(0, 2, 1).reshape(9, n),
-                                             dtype=np.float32)
-        else:
-            self.A, self.b = A, b
+            G = baker.G  # (4, 3, F): rows of [[A, A o + b], [0, 0, 1]]
+            for i in range(3):
+                for j in range(3):
+                    acc = P[i, 3] * (j == 2) + P[i, 0] * G[0, j][faces] + P[i, 1] * G[1, j][faces] \
+                        + P[i, 2] * G[2, j][faces]
+                    self.cols[f"c{3 * i + j}"] = acc.astype(np.float32)
+        for key, value in (extra or {}).items():
+            self.cols[key] = value[faces]
 
-    def project(self, face: np.ndarray, px: np.ndarray, py: np.ndarray, footprint: bool = False):
+    def _rows(self, face: np.ndarray) -> np.ndarray:
+        if self.row is None:
+            self.row = np.full(len(self.baker.faces), -1, dtype=np.int32)
+            self.row[self.faces] = np.arange(len(self.faces), dtype=np.int32)
+        return self.row[face]
+
+    def expander(self, counts: np.ndarray | None = None, faces: slice = slice(None), face: np.ndarray | None = None):
+        """A function key -> per-texel column: np.repeat over ``counts`` (texels of each of the
+        ``faces`` slice of ``self.faces``, in order) or a gather by the texels' ``face``."""
+        if counts is not None:
+            return lambda key: np.repeat(self.cols[key][faces], counts)
+        r = self._rows(face)
+        return lambda key: self.cols[key][r]
+
+    def project(self, get, px: np.ndarray, py: np.ndarray, footprint: bool = False, face=None):
         """Photo coordinates (COLMAP convention) u, v and camera-frame depth z (float32 (m,) each;
-        NaN where the model cannot project) of texel sample points (px, py) of faces ``face``, and
-        with ``footprint`` their footprint (photo pixels per texel, the longer column of the map's
-        Jacobian), else None."""
-        r = self.row[face]
-        dx = px - self.ox[r]
-        dy = py - self.oy[r]
-        if self.pinhole:
-            c = self.coef[:, r]
-            mz = c[6] * dx + c[7] * dy + c[8]
-            with np.errstate(divide="ignore", invalid="ignore"):
-                inv = np.float32(1.0) / mz
-                u = (c[0] * dx + c[1] * dy + c[2]) * inv
-                v = (c[3] * dx + c[4] * dy + c[5]) * inv
-                foot = None
-                if footprint:
-                    j0 = np.hypot(c[0] - u * c[6], c[3] - v * c[6])
-                    j1 = np.hypot(c[1] - u * c[7], c[4] - v * c[7])
-                    foot = np.maximum(j0, j1) * np.abs(inv)
-            return u, v, mz, foot
-        p = np.stack([px, py], axis=1).astype(np.float64)
-        uv, foot = texel_to_photo(self.view, self.A, self.b, face, p)
-        X = np.einsum("nij,nj->ni", self.A[face], p) + self.b[face]
-        z = X @ self.view.R[2] + self.view.t[2]
-        return (uv[:, 0].astype(np.float32), uv[:, 1].astype(np.float32), z.astype(np.float32),
-                foot.astype(np.float32) if footprint else None)
+        NaN where the model cannot project) of texel sample points (px, py), their per-face values
+        from ``get`` (:meth:`expander`), and with ``footprint`` their footprint (photo pixels per
+        texel, the longer column of the map's Jacobian), else None. ``face`` (m,): the texels'
+        faces (distorted photos only)."""
+        if not self.pinhole:
+            p = np.stack([px, py], axis=1).astype(np.float64)
+            A, b = self.baker.A, self.baker.b
+            uv, foot = texel_to_photo(self.view, A, b, face, p)
+            X = np.einsum("nij,nj->ni", A[face], p) + b[face]
+            z = X @ self.view.R[2] + self.view.t[2]
+            return (uv[:, 0].astype(np.float32), uv[:, 1].astype(np.float32), z.astype(np.float32),
+                    foot.astype(np.float32) if footprint else None)
+        dx = px - get("ox")
+        dy = py - get("oy")
+        c6, c7 = get("c6"), get("c7")
+        mz = c6 * dx + c7 * dy + get("c8")
+        with np.errstate(divide="ignore", invalid="ignore"):
+            inv = np.float32(1.0) / mz
+            c0, c1, c3, c4 = get("c0"), get("c1"), get("c3"), get("c4")
+            u = (c0 * dx + c1 * dy + get("c2")) * inv
+            v = (c3 * dx + c4 * dy + get("c5")) * inv
+            foot = None
+            if footprint:
+                j0 = np.hypot(c0 - u * c6, c3 - v * c6)
+                j1 = np.hypot(c1 - u * c7, c4 - v * c7)
+                foot = np.maximum(j0, j1) * np.abs(inv)
+        return u, v, mz, foot
 
 
 def _bounds(view: np.ndarray, n_views: int) -> np.ndarray:
     """(n_views + 2,) start of the runs of -1, 0, 1, ... in ``view`` (N,) sorted stably by value."""
     return np.concatenate([[0], np.cumsum(np.bincount(view.astype(np.int64) + 1, minlength=n_views + 1))])
+
+
+def _chunks(n: int):
+    """Slices of at most SAMPLE_CHUNK of range(n)."""
+    return [slice(c0, min(c0 + SAMPLE_CHUNK, n)) for c0 in range(0, n, SAMPLE_CHUNK)]
+
+
+def _face_chunks(counts: np.ndarray):
+    """Chunks of at most SAMPLE_CHUNK texels of runs of whole faces (``counts`` texels each,
+    consecutive): (texel slice, face slice, texels of each of those faces inside the chunk)."""
+    ends = np.cumsum(counts)
+    n = int(ends[-1]) if len(ends) else 0
+    out = []
+    for sl in _chunks(n):
+        f0 = int(np.searchsorted(ends, sl.start, side="right"))
+        f1 = int(np.searchsorted(ends, sl.stop - 1, side="right")) + 1
+        part = counts[f0:f1].copy()
+        part[0] -= sl.start - (int(ends[f0 - 1]) if f0 > 0 else 0)
+        part[-1] -= int(ends[f1 - 1]) - sl.stop
+        out.append((sl, slice(f0, f1), part))
+    return out
 
 
 class _Baker:
@@ -360,55 +505,89 @@ class _Baker:
         self.A, self.b = face_affine_maps(vertices, faces, atlas.corner_texel)
         o = atlas.corner_texel[:, 0].astype(np.float32)
         self.origin = (np.ascontiguousarray(o[:, 0]), np.ascontiguousarray(o[:, 1]))
-        # (4, 3F): per face [[A, A o + b], [0, 0, 1]] (texel offsets from o -> homogeneous scene point).
-        G = np.zeros((len(faces), 4, 3))
-        G[:, :3, :2] = self.A
-        G[:, :3, 2] = self.b + np.einsum("fij,fj->fi", self.A, o.astype(np.float64))
-        G[:, 3, 2] = 1.0
-        self.G = np.ascontiguousarray(G.transpose(1, 0, 2).reshape(4, -1))
+        # (4, 3, F): per face [[A, A o + b], [0, 0, 1]] (texel offsets from o -> homogeneous scene point).
+        G = np.zeros((4, 3, len(faces)))
+        G[:3, :2] = self.A.transpose(1, 2, 0)
+        G[:3, 2] = (self.b + np.einsum("fij,fj->fi", self.A, o.astype(np.float64))).T
+        G[3, 2] = 1.0
+        self.G = G
         self.pages: list[_Page] = []
         self.view_of: list[np.ndarray] = []  # per page (N,) int16 photo painting each texel, -1 none
-        self.order: list[np.ndarray] = []  # per page: texels sorted by view_of
-        self.bounds: list[np.ndarray] = []  # per page: start of each photo's texels in order
+        self.extra: list[dict[int, np.ndarray]] = []  # per page: photo -> texels it paints outside its best slice
+        self.painted_by: np.ndarray | None = None  # (n_views,) texels each photo paints
+        self.images: list[np.ndarray] = []  # per page (H, W, 3) uint8, painted by the threads
+        self.colours: list[np.ndarray] | None = None  # per page (N, 3) float32 (seam blending only)
         self._edges: dict[int, np.ndarray] = {}
         self.photo_seconds: dict[int, tuple[float, float]] = {}  # photo -> (decode, pyramid) seconds
 
     # ------------------------------------------------------------------ visibility pass
-    def test(self, job: tuple[int, int, list[np.ndarray]]) -> list[tuple[np.ndarray, np.ndarray]]:
-        """For photo v, a rank and per page the texels (indices) whose candidate v is at that rank:
-        (seen, seen away from a silhouette), (n,) bool each."""
-        v, rank, per_page = job
+    def _depth_test(self, v: int, rank: int, maps: _PhotoMaps, get, px, py, face=None):
+        """(seen, seen away from a silhouette) (m,) bool of texels (px, py) in photo v."""
         view, dm = self.views[v], self.depth_maps[v]
-        if v not in self._edges:  # each photo is tested by one thread at a time
-            self._edges[v] = edge_distance(view, dm, self.min_angle_cos).ravel()
-        dist = self._edges[v]
         h, w = dm.depth.shape
-        near = dm.near.ravel()
-        inv_sx, inv_sy = np.float32(1.0 / dm.scale[0]), np.float32(1.0 / dm.scale[1])
-        keep_z = np.float32(1.0 - self.depth_tolerance)
-        face_ids = np.flatnonzero(self.candidates.view[:, rank] == v)
-        maps = _PhotoMaps(view, self.A, self.b, self.origin, self.G, face_ids)
-        # Margin around silhouettes: EDGE_MARGIN depth-map pixels plus the radius of the sample's
-        # filter (half its footprint: the photo's pixels per unit on the face over the texels').
+        u, vv, z, _ = maps.project(get, px, py, face=face)
+        with np.errstate(invalid="ignore"):
+            inside = (z > 0) & (u >= 0) & (u < view.width) & (vv >= 0) & (vv < view.height)
+            ci = (u * np.float32(1.0 / dm.scale[0])).astype(np.int32)
+            cj = (vv * np.float32(1.0 / dm.scale[1])).astype(np.int32)
+        np.clip(ci, 0, w - 1, out=ci)
+        np.clip(cj, 0, h - 1, out=cj)
+        cell = cj * np.int32(w) + ci
+        seen = inside & (z * np.float32(1.0 - self.depth_tolerance) <= self._near[v][cell])
+        clean = seen & (self._edges[v][cell] > get("margin"))
+        return seen, clean
+
+    def _margin(self, v: int, rank: int, faces: np.ndarray) -> np.ndarray:
+        """(F,) float32 silhouette margin of ``faces`` in photo v (others 0): EDGE_MARGIN depth-map
+        pixels plus the radius of the sample's filter (half its footprint: the photo's pixels per
+        unit on the face over the texels')."""
+        dm = self.depth_maps[v]
         margin = np.zeros(len(self.faces), dtype=np.float32)
-        foot = self.candidates.pixels_per_unit[face_ids, rank] / self.atlas.texels_per_unit[face_ids]
-        margin[face_ids] = EDGE_MARGIN + 0.5 * foot / float(np.mean(dm.scale))
+        foot = self.candidates.pixels_per_unit[faces, rank] / self.atlas.texels_per_unit[faces]
+        margin[faces] = EDGE_MARGIN + 0.5 * foot / float(np.mean(dm.scale))
+        return margin
+
+    def _prepare_photo(self, v: int) -> None:
+        if v not in self._edges:  # each photo is prepared by one thread (its rank-0 job)
+            self._edges[v] = edge_distance(self.views[v], self.depth_maps[v], self.min_angle_cos).ravel()
+            self._near[v] = self.depth_maps[v].near.ravel()
+
+    def test_best(self, v: int) -> list[tuple[np.ndarray, np.ndarray]]:
+        """Rank 0: the texels whose face's best photo is v, per page: (seen, clean) (n,) bool."""
+        self._prepare_photo(v)
+        out = []
+        for page in self.pages:
+            ts, fs = page.best_slice(v)
+            n = ts.stop - ts.start
+            seen = np.zeros(n, dtype=bool)
+            clean = np.zeros(n, dtype=bool)
+            if n:
+                faces = page.faces[fs]
+                maps = _PhotoMaps(self.views[v], self, faces, {"margin": self._margin(v, 0, faces)})
+                for sl, fsl, part in _face_chunks(page.counts[fs]):
+                    get = maps.expander(part, fsl)
+                    t = slice(ts.start + sl.start, ts.start + sl.stop)
+                    face = page.face[t] if not maps.pinhole else None
+                    seen[sl], clean[sl] = self._depth_test(v, 0, maps, get, page.px[t], page.py[t], face)
+            out.append((seen, clean))
+        return out
+
+    def test_rank(self, job: tuple[int, int, list[np.ndarray]]) -> list[tuple[np.ndarray, np.ndarray]]:
+        """Rank >= 1: for photo v and per page the texels (indices) whose candidate v is at that
+        rank: (seen, clean), (n,) bool each."""
+        v, rank, per_page = job
+        self._prepare_photo(v)
+        face_ids = np.flatnonzero(self.candidates.view[:, rank] == v)
+        maps = _PhotoMaps(self.views[v], self, face_ids, {"margin": self._margin(v, rank, face_ids)})
         out = []
         for page, idx_all in zip(self.pages, per_page):
             seen = np.zeros(len(idx_all), dtype=bool)
             clean = np.zeros(len(idx_all), dtype=bool)
-            for c0 in range(0, len(idx_all), SAMPLE_CHUNK):
-                idx = idx_all[c0:c0 + SAMPLE_CHUNK]
+            for sl in _chunks(len(idx_all)):
+                idx = idx_all[sl]
                 face = page.face[idx]
-                u, vv, z, _ = maps.project(face, page.px[idx], page.py[idx])
-                with np.errstate(invalid="ignore"):
-                    inside = (z > 0) & (u >= 0) & (u < view.width) & (vv >= 0) & (vv < view.height)
-                sel = np.flatnonzero(inside)
-                cell = (np.minimum((vv[sel] * inv_sy).astype(np.int64), h - 1) * w
-                        + np.minimum((u[sel] * inv_sx).astype(np.int64), w - 1))
-                vis = z[sel] * keep_z <= near[cell]
-                seen[c0 + sel] = vis
-                clean[c0 + sel] = vis & (dist[cell] > margin[face[sel]])
+                seen[sl], clean[sl] = self._depth_test(v, rank, maps, maps.expander(face=face),
+                                                       page.px[idx], page.py[idx], face)
             out.append((seen, clean))
         return out
 
@@ -417,49 +596,85 @@ class _Baker:
         silhouette; ranks are tested in turn, each only on the texels still without a photo.
         Returns (texels painted from a later candidate, texels seen only at silhouettes)."""
         cand = self.candidates.view
-        pending = [np.arange(len(p.lin)) for p in self.pages]
+        n_views = len(self.views)
+        self._near: dict[int, np.ndarray] = {}
         view_of = [np.full(len(p.lin), -1, dtype=np.int16) for p in self.pages]
         seen_any = [np.zeros(len(p.lin), dtype=bool) for p in self.pages]
+        extra: list[dict[int, list[np.ndarray]]] = [{} for _ in self.pages]
+        photos = [v for v in range(n_views) if any(p.texel_start[v + 2] > p.texel_start[v + 1] for p in self.pages)]
+        for v, result in zip(photos, thread_map(self.test_best, photos, threads)):
+            for p, (seen, clean) in enumerate(result):
+                ts, _ = self.pages[p].best_slice(v)
+                seen_any[p][ts] = seen
+                view_of[p][ts] = np.where(clean, np.int16(v), np.int16(-1))
         fallback = 0
-        for k in range(cand.shape[1]):
+        pending = [np.flatnonzero(view_of[p] < 0) for p in range(len(self.pages))]
+        for k in range(1, cand.shape[1]):
             groups = []  # per page: (texels sorted by their rank-k photo, bounds per photo)
             for p, page in enumerate(self.pages):
                 vk = cand[page.face[pending[p]], k].astype(np.int16)
                 order = np.argsort(vk, kind="stable")  # radix sort on int16
-                groups.append((pending[p][order], _bounds(vk, len(self.views))))
-            photos = [v for v in range(len(self.views)) if any(g[1][v + 2] > g[1][v + 1] for g in groups)]
+                groups.append((pending[p][order], _bounds(vk, n_views)))
+            photos = [v for v in range(n_views) if any(g[1][v + 2] > g[1][v + 1] for g in groups)]
             if not photos:
                 break
             jobs = ((v, k, [g[0][g[1][v + 1]:g[1][v + 2]] for g in groups]) for v in photos)
-            for v, result in zip(photos, thread_map(self.test, jobs, threads)):
+            for v, result in zip(photos, thread_map(self.test_rank, jobs, threads)):
                 for p, (seen, clean) in enumerate(result):
                     idx = groups[p][0][groups[p][1][v + 1]:groups[p][1][v + 2]]
                     seen_any[p][idx[seen]] = True
                     view_of[p][idx[clean]] = v
-                    if k > 0:
-                        fallback += int(clean.sum())
+                    extra[p].setdefault(v, []).append(idx[clean])
+                    fallback += int(clean.sum())
                 log.debug("visibility: candidates of rank %d tested in %s", k + 1, self.views[v].name)
             pending = [pending[p][view_of[p][pending[p]] < 0] for p in range(len(self.pages))]
         silhouette = 0
+        self.painted_by = np.zeros(n_views, dtype=np.int64)
         for p in range(len(self.pages)):
             silhouette += int((seen_any[p] & (view_of[p] < 0)).sum())
-            order = np.argsort(view_of[p], kind="stable")  # radix sort on int16
             self.view_of.append(view_of[p])
-            self.order.append(order)
-            self.bounds.append(_bounds(view_of[p], len(self.views)))
+            self.painted_by += np.bincount(view_of[p].astype(np.int64) + 1, minlength=n_views + 1)[1:]
+            self.extra.append({v: np.concatenate(parts) for v, parts in extra[p].items()})
         self._edges.clear()
+        self._near.clear()
         return fallback, silhouette
 
     def texels_of(self, v: int) -> int:
-        return sum(int(b[v + 2] - b[v + 1]) for b in self.bounds)
+        return int(self.painted_by[v])
 
     # ------------------------------------------------------------------ painting pass
+    def _lut(self, v: int) -> np.ndarray | None:
+        """(256, 1, 3) uint8: photo v's pixel values levelled and rounded as the painted texels
+        are (None without levelling: the values themselves)."""
+        if self.correction is None:
+            return None
+        levels = np.repeat(np.arange(256, dtype=np.float32)[:, None], 3, axis=1)
+        return _round_colours(self.correction.apply(v, levels)).reshape(256, 1, 3)
+
+    def _colours(self, v: int, pyramid, u, vv, foot, lut):
+        """Colours of samples at (u, vv) of footprint foot in photo v: (n, 3) uint8, levelled and
+        rounded, or float32 levelled (seam blending, which adds offsets before rounding)."""
+        base, base_rgb, rest, rest_rgb = sample_pyramid_parts(pyramid, u, vv, foot)
+        if self.correction is not None:
+            rest_rgb = self.correction.apply(v, rest_rgb)
+        if self.colours is not None:  # float colours
+            out = np.empty((len(u), 3), dtype=np.float32)
+            out[base] = self.correction.apply(v, base_rgb.astype(np.float32)) if self.correction is not None \
+                else base_rgb
+            out[rest] = rest_rgb
+            return out
+        out = np.empty((len(u), 3), dtype=np.uint8)
+        # The photo's own pixel values (most texels) through the per-value table: exact.
+        out[base] = base_rgb if lut is None else cv2.LUT(base_rgb.reshape(-1, 1, 3), lut).reshape(-1, 3)
+        out[rest] = _round_colours(rest_rgb)
+        return out
+
     def paint(self, v: int):
-        """Colours of the texels photo v paints: per page (indices into the page's texels,
-        (n, 3) float32 colours); None when the photo paints nothing; the FrontexError when it
+        """Paint the texels photo v paints (into ``images``, or ``colours`` with seam blending):
+        returns the number painted, 0 when the photo paints nothing, the FrontexError when it
         cannot be read (and not strict)."""
         if self.texels_of(v) == 0:
-            return None
+            return 0
         view = self.views[v]
         t0 = time.perf_counter()
         try:
@@ -472,24 +687,51 @@ class _Baker:
         pyramid = build_pyramid(photo)
         del photo
         self.photo_seconds[v] = (t1 - t0, time.perf_counter() - t1)
-        per_page = [self.order[p][self.bounds[p][v + 1]:self.bounds[p][v + 2]] for p in range(len(self.pages))]
-        maps = _PhotoMaps(view, self.A, self.b, self.origin, self.G,
-                          np.unique(np.concatenate([page.face[i] for page, i in zip(self.pages, per_page)])))
-        out = []
-        for page, idx_all in zip(self.pages, per_page):
-            colours = np.zeros((len(idx_all), 3), dtype=np.float32)
-            for c0 in range(0, len(idx_all), SAMPLE_CHUNK):
-                idx = idx_all[c0:c0 + SAMPLE_CHUNK]
-                u, vv, _, foot = maps.project(page.face[idx], page.px[idx], page.py[idx], footprint=True)
-                sampled = sample_pyramid(pyramid, u, vv, foot)
-                if self.correction is not None:
-                    sampled = self.correction.apply(v, sampled)
-                colours[c0:c0 + len(idx)] = sampled
-            out.append((idx_all, colours))
+        lut = self._lut(v)
+        n_painted = 0
+        for p, page in enumerate(self.pages):
+            view_of = self.view_of[p]
+            ts, fs = page.best_slice(v)
+            idx_parts, colour_parts = [], []
+            if ts.stop > ts.start:
+                maps = _PhotoMaps(view, self, page.faces[fs])
+                for sl, fsl, part in _face_chunks(page.counts[fs]):
+                    t = slice(ts.start + sl.start, ts.start + sl.stop)
+                    mine = np.flatnonzero(view_of[t] == v)
+                    if len(mine) == 0:
+                        continue
+                    face = page.face[t] if not maps.pinhole else None
+                    u, vv, _, foot = maps.project(maps.expander(part, fsl), page.px[t], page.py[t],
+                                                  footprint=True, face=face)
+                    idx_parts.append(mine + t.start)
+                    colour_parts.append(self._colours(v, pyramid, u[mine], vv[mine], foot[mine], lut))
+            extra = self.extra[p].get(v)
+            if extra is not None and len(extra):
+                maps = _PhotoMaps(view, self, np.unique(page.face[extra]))
+                for sl in _chunks(len(extra)):
+                    idx = extra[sl]
+                    face = page.face[idx]
+                    u, vv, _, foot = maps.project(maps.expander(face=face), page.px[idx], page.py[idx],
+                                                  footprint=True, face=face)
+                    idx_parts.append(idx)
+                    colour_parts.append(self._colours(v, pyramid, u, vv, foot, lut))
+            for idx, col in zip(idx_parts, colour_parts):
+                if self.colours is not None:
+                    self.colours[p][idx] = col
+                else:  # photos paint disjoint texels: the threads write without a lock
+                    self.images[p].reshape(-1, 3)[page.lin[idx]] = col
+                n_painted += len(idx)
         if self.blend is not None:
             self.blend.sample(v, view, pyramid, self.depth_maps[v],
                               self.correction.apply if self.correction is not None else None)
-        return out
+        return n_painted
+
+
+def _round_colours(colours: np.ndarray) -> np.ndarray:
+    """(n, 3) float colours -> uint8, clipped to 0-255 and rounded half up (in place on colours)."""
+    np.clip(colours, 0.0, 255.0, out=colours)
+    colours += np.float32(0.5)
+    return colours.astype(np.uint8)
 
 
 def bake(vertices: np.ndarray, faces: np.ndarray, atlas: Atlas, candidates: ViewCandidates,
@@ -513,8 +755,6 @@ def bake(vertices: np.ndarray, faces: np.ndarray, atlas: Atlas, candidates: View
         raise FrontexError(f"{len(views)} photos: at most {np.iinfo(np.int16).max} are supported in one run.")
     if unseen_fill not in UNSEEN_FILL:
         raise ValueError(f"unseen_fill must be one of {UNSEEN_FILL}")
-    baker = _Baker(vertices, faces, atlas, candidates, views, depth_maps, depth_tolerance, min_angle_cos,
-                   correction, blend, strict)
     seconds: dict[str, float] = {}
     cpu_seconds: dict[str, float] = {}
     clock = [time.perf_counter(), time.process_time()]
@@ -525,44 +765,51 @@ def bake(vertices: np.ndarray, faces: np.ndarray, atlas: Atlas, candidates: View
         cpu_seconds[part] = cpu_seconds.get(part, 0.0) + now[1] - clock[1]
         clock[:] = now
 
+    baker = _Baker(vertices, faces, atlas, candidates, views, depth_maps, depth_tolerance, min_angle_cos,
+                   correction, blend, strict)
+    best = candidates.view[:, 0]
     for page_index, size in enumerate(atlas.page_sizes):
         log.info("page %d/%d: rasterising %dx%d texels", page_index + 1, len(atlas.page_sizes), size[0], size[1])
-        baker.pages.append(_page_texels(atlas, page_index))
+        baker.pages.append(_page_texels(atlas, page_index, best, len(views)))
     n_texels = sum(len(p.lin) for p in baker.pages)
+    lap("rasterise")
     log.info("baking: %d chart texels; testing them against %d photo(s) (depth maps, silhouettes)",
              n_texels, len(views))
-    lap("rasterise")
     fallback, silhouette = baker.choose(threads)
     lap("choose")
     result = BakeResult(pages=[], texels_per_view=np.zeros(len(views), dtype=np.int64),
                         texels_fallback=fallback, texels_silhouette=silhouette, seconds=seconds,
                         cpu_seconds=cpu_seconds)
-    colours = [np.zeros((len(p.lin), 3), dtype=np.float32) for p in baker.pages]
-    painted = [np.zeros(len(p.lin), dtype=bool) for p in baker.pages]
-    for v, out in enumerate(thread_map(baker.paint, range(len(views)), threads)):
-        name = f"photo {v + 1}/{len(views)} {views[v].name}"
-        if isinstance(out, FrontexError):
-            log.warning("skipping %s", out)
-            result.skipped_photos.append(views[v].name)
-            continue
-        n = 0
-        for p, (idx, col) in enumerate(out or []):
-            colours[p][idx] = col
-            painted[p][idx] = True
-            n += len(idx)
-        log.info("%s: %d texels", name, n)
-        result.texels_per_view[v] = n
-        result.texels_painted += n
+    baker.images = [np.zeros((p.size[1], p.size[0], 3), dtype=np.uint8) for p in baker.pages]
+    if blend is not None:
+        baker.colours = [np.zeros((len(p.lin), 3), dtype=np.float32) for p in baker.pages]
+    skipped = np.zeros(len(views), dtype=bool)
+    with Progress(len(views), "photos painted", "photo") as bar:
+        for v, out in enumerate(thread_map(baker.paint, range(len(views)), threads)):
+            name = f"photo {v + 1}/{len(views)} {views[v].name}"
+            if isinstance(out, FrontexError):
+                log.warning("skipping %s", out)
+                result.skipped_photos.append(views[v].name)
+                skipped[v] = True
+                bar.step("  %s: skipped (unreadable)", name)
+                continue
+            bar.step("  %s: %d texels", name, out) if out else bar.step("  %s: nothing to paint", name)
+            result.texels_per_view[v] = out
+            result.texels_painted += out
     lap("paint")
     # Thread seconds (summed over the photos, not wall): the floor of the painting part.
     seconds["(decode, summed)"] = sum(d for d, _ in baker.photo_seconds.values())
     seconds["(pyramid, summed)"] = sum(p for _, p in baker.photo_seconds.values())
+    painted = [(vo >= 0) & ~skipped[np.maximum(vo, 0)] for vo in baker.view_of]
     if blend is not None:
         blend.solve()
         corner_offset = blend.face_corner_offsets()
         for p, page in enumerate(baker.pages):
-            _add_seam_offsets(colours[p], page, baker.view_of[p], atlas.corner_texel, corner_offset,
+            _add_seam_offsets(baker.colours[p], page, baker.view_of[p], atlas.corner_texel, corner_offset,
                               candidates.view[:, 0])
+            sel = np.flatnonzero(painted[p])
+            baker.images[p].reshape(-1, 3)[page.lin[sel]] = _round_colours(baker.colours[p][sel])
+        baker.colours = None
         lap("seam offsets")
     area = 0.5 * np.linalg.norm(np.cross(vertices[faces[:, 1]] - vertices[faces[:, 0]],
                                          vertices[faces[:, 2]] - vertices[faces[:, 0]]), axis=1)
@@ -570,7 +817,7 @@ def bake(vertices: np.ndarray, faces: np.ndarray, atlas: Atlas, candidates: View
 
     def lone_colour() -> np.ndarray:  # only when some chart has no painted texel (face adjacency costs)
         if not lone:
-            lone.append(_lone_chart_colours(faces, area, baker.pages, colours, painted, atlas.chart_of_face))
+            lone.append(_lone_chart_colours(faces, area, baker.pages, baker.images, painted, atlas.chart_of_face))
         return lone[0]
 
     texels_of_face = np.zeros(len(faces))
@@ -581,14 +828,15 @@ def bake(vertices: np.ndarray, faces: np.ndarray, atlas: Atlas, candidates: View
         no_photo = ~painted[p] & (baker.view_of[p] < 0)
         texels_of_face += np.bincount(page.face, minlength=len(faces))
         unseen_of_face += np.bincount(page.face[no_photo], minlength=len(faces))
-        result.pages.append(_finish_page(page, colours[p], painted[p], no_photo, atlas.chart_of_face, lone_colour,
-                                         unseen_fill, unseen_colour, lap))
+        result.pages.append(_finish_page(page, baker.images[p], painted[p], no_photo, atlas.chart_of_face,
+                                         lone_colour, unseen_fill, unseen_colour, lap))
+        baker.images[p] = None
     result.texels_unseen -= silhouette
     result.unseen_area = float(np.sum(area * unseen_of_face / np.maximum(texels_of_face, 1)))
     return result
 
 
-def _lone_chart_colours(faces: np.ndarray, area: np.ndarray, pages: list[_Page], colours: list[np.ndarray],
+def _lone_chart_colours(faces: np.ndarray, area: np.ndarray, pages: list[_Page], images: list[np.ndarray],
                         painted: list[np.ndarray], chart_of_face: np.ndarray, rings: int = 16) -> np.ndarray:
     """(n_charts, 3) one flat colour for every chart: the area-weighted mean, over its faces, of
     the mean painted colour of the nearest faces (across mesh edges, up to ``rings`` rings) that
@@ -598,12 +846,13 @@ def _lone_chart_colours(faces: np.ndarray, area: np.ndarray, pages: list[_Page],
     n_faces = len(faces)
     total = np.zeros((n_faces, 3))
     count = np.zeros(n_faces)
-    for page, col, ok in zip(pages, colours, painted):
+    for page, image, ok in zip(pages, images, painted):
         sel = np.flatnonzero(ok)[::7]  # a face's mean colour needs only some of its texels
         f = page.face[sel]
+        col = image.reshape(-1, 3)[page.lin[sel]].astype(np.float64)
         count += np.bincount(f, minlength=n_faces)
         for c in range(3):
-            total[:, c] += np.bincount(f, col[sel, c], minlength=n_faces)
+            total[:, c] += np.bincount(f, col[:, c], minlength=n_faces)
     has = count > 0
     colour = np.where(has[:, None], total / np.maximum(count, 1)[:, None], 0.0)
     overall = total.sum(axis=0) / max(count.sum(), 1.0)
@@ -628,29 +877,28 @@ def _lone_chart_colours(faces: np.ndarray, area: np.ndarray, pages: list[_Page],
     return out / np.maximum(w, 1e-300)[:, None]
 
 
-def _finish_page(page: _Page, colours: np.ndarray, painted: np.ndarray, no_photo: np.ndarray,
+def _finish_page(page: _Page, image: np.ndarray, painted: np.ndarray, no_photo: np.ndarray,
                  chart_of_face: np.ndarray, lone_colour, unseen_fill: str, unseen_colour,
                  lap=lambda part: None) -> np.ndarray:
-    """The page as (H, W, 3) uint8: painted texels, holes filled within their charts (fill.py),
-    charts without any painted texel one flat colour each (``lone_colour()``), unseen texels marked
-    with ``unseen_colour`` for "mark", the rest of the page filled outward from the charts."""
+    """The page (H, W, 3) uint8 with its painted texels: holes filled within their charts
+    (fill.py), charts without any painted texel one flat colour each (``lone_colour()``), unseen
+    texels marked with ``unseen_colour`` for "mark", the rest of the page filled outward from the
+    charts."""
     width, height = page.size
-    image = np.zeros((height, width, 3), dtype=np.uint8)
     flat = image.reshape(-1, 3)
-    np.clip(colours, 0.0, 255.0, out=colours)
-    colours += np.float32(0.5)
-    flat[page.lin] = colours.astype(np.uint8)  # holes are overwritten below
-    chart_map = np.full(width * height, -1, dtype=np.int32)
-    chart = chart_of_face[page.face]
-    chart_map[page.lin] = chart
     holes = np.flatnonzero(~painted)
-    unanchored = fill_holes(image, chart_map, page.lin[holes], "flat" if unseen_fill == "flat" else "smooth")
-    if unanchored.any():
-        lone = holes[unanchored]
-        flat[page.lin[lone]] = np.clip(np.rint(lone_colour()[chart[lone]]), 0, 255).astype(np.uint8)
+    if len(holes):
+        holes = holes[np.argsort(page.lin[holes], kind="stable")]  # fill_holes wants them ascending
+        chart_map = np.full(width * height, -1, dtype=np.int32)
+        chart_map[page.lin] = chart_of_face[page.face]
+        unanchored = fill_holes(image, chart_map, page.lin[holes], "flat" if unseen_fill == "flat" else "smooth")
+        del chart_map
+        if unanchored.any():
+            lone = holes[unanchored]
+            flat[page.lin[lone]] = np.clip(np.rint(lone_colour()[chart_of_face[page.face[lone]]]), 0,
+                                           255).astype(np.uint8)
     if unseen_fill == "mark":
         flat[page.lin[no_photo]] = np.asarray(unseen_colour, dtype=np.uint8)
-    del chart_map
     lap("fill")
     on_chart = np.zeros((height, width), dtype=bool)
     on_chart.reshape(-1)[page.lin] = True
@@ -666,8 +914,7 @@ def _add_seam_offsets(colour: np.ndarray, page: _Page, view_of: np.ndarray, corn
     (F,) (in place)."""
 
     affected = np.abs(corner_offset).max(axis=(1, 2)) > min_offset
-    for c0 in range(0, len(page.lin), SAMPLE_CHUNK):
-        chunk = slice(c0, c0 + SAMPLE_CHUNK)
+    for chunk in _chunks(len(page.lin)):
         face = page.face[chunk]
         sel = np.flatnonzero(affected[face] & (view_of[chunk] == first[face]))
         if len(sel) == 0:
@@ -675,4 +922,4 @@ def _add_seam_offsets(colour: np.ndarray, page: _Page, view_of: np.ndarray, corn
         f = face[sel]
         p = np.stack([page.px[chunk][sel], page.py[chunk][sel]], axis=1).astype(np.float64)
         lam = barycentric(p, corner_texel[f]).astype(np.float32)
-        colour[c0 + sel] += np.einsum("nk,nkc->nc", lam, corner_offset[f])
+        colour[chunk.start + sel] += np.einsum("nk,nkc->nc", lam, corner_offset[f])

@@ -16,14 +16,23 @@ _REMAP_COLS = 4096  # cv2.remap wants maps well below SHRT_MAX columns
 def _remap(image: np.ndarray, x: np.ndarray, y: np.ndarray, interpolation: int = cv2.INTER_LINEAR) -> np.ndarray:
     """Samples (N, 3) float32 of image at OpenCV coordinates (pixel centres at integers), bilinear
     unless ``interpolation`` says otherwise."""
+    return _remap_raw(image, x, y, interpolation).astype(np.float32)
+
+
+def _remap_raw(image: np.ndarray, x: np.ndarray, y: np.ndarray, interpolation: int = cv2.INTER_LINEAR) -> np.ndarray:
+    """:func:`_remap` in the image's own dtype, (N, C)."""
     n = len(x)
+    if n == 0:
+        return np.zeros((0, image.shape[2]), dtype=image.dtype)
     rows = -(-n // _REMAP_COLS)
-    mx = np.zeros(rows * _REMAP_COLS, dtype=np.float32)
-    my = np.zeros(rows * _REMAP_COLS, dtype=np.float32)
+    mx = np.empty(rows * _REMAP_COLS, dtype=np.float32)
+    my = np.empty(rows * _REMAP_COLS, dtype=np.float32)
     mx[:n], my[:n] = x, y
+    mx[n:] = 0.0
+    my[n:] = 0.0
     out = cv2.remap(image, mx.reshape(rows, _REMAP_COLS), my.reshape(rows, _REMAP_COLS),
                     interpolation=interpolation, borderMode=cv2.BORDER_REPLICATE)
-    return out.reshape(-1, image.shape[2])[:n].astype(np.float32)
+    return out.reshape(-1, image.shape[2])[:n]
 
 
 def build_pyramid(image: np.ndarray, min_side: int = 8) -> list[np.ndarray]:
@@ -79,23 +88,39 @@ def sample_pyramid(pyramid: list[np.ndarray], u: np.ndarray, v: np.ndarray, foot
     measured on the telephoto scene, bicubic baking recovers 1.5-2 dB of it. Texels at level 0
     (footprint at most one pixel, the common case at the photos' own density) are read with one
     lookup, not two."""
+    base, base_rgb, rest, rest_rgb = sample_pyramid_parts(pyramid, u, v, footprint)
+    out = np.empty((len(u), pyramid[0].shape[2]), dtype=np.float32)
+    out[base] = base_rgb
+    out[rest] = rest_rgb
+    return out
+
+
+def sample_pyramid_parts(pyramid: list[np.ndarray], u: np.ndarray, v: np.ndarray, footprint: np.ndarray):
+    """:func:`sample_pyramid` in two parts: the samples read with one lookup in level 0 (the
+    photo's own pixel values, so a per-value table such as a tone curve applies exactly) and the
+    others (blends of two levels).
+
+    Returns:
+        base: (Nb,) indices into u; base_rgb: (Nb, C) uint8 (for a uint8 pyramid);
+        rest: (Nr,) the other indices; rest_rgb: (Nr, C) float32.
+    """
     n_levels = len(pyramid)
     with np.errstate(divide="ignore", invalid="ignore"):
         level = np.clip(np.log2(np.maximum(footprint, np.float32(1e-6))), np.float32(0.0), np.float32(n_levels - 1))
     level = np.nan_to_num(level, nan=0.0)
     lo = level.astype(np.int32)  # floor: level >= 0
     frac = level - lo
-    out = np.empty((len(u), pyramid[0].shape[2]), dtype=np.float32)
-    base = (frac == 0) & (lo == 0)
-    sel = np.flatnonzero(base)
-    if len(sel):
-        out[sel] = _remap(pyramid[0], u[sel] - np.float32(0.5), v[sel] - np.float32(0.5), cv2.INTER_CUBIC)
-    rest = np.flatnonzero(~base)
+    is_base = (frac == 0) & (lo == 0)
+    base = np.flatnonzero(is_base)
+    base_rgb = _remap_raw(pyramid[0], u[base] - np.float32(0.5), v[base] - np.float32(0.5), cv2.INTER_CUBIC)
+    rest = np.flatnonzero(~is_base)
+    rest_rgb = np.empty((len(rest), pyramid[0].shape[2]), dtype=np.float32)
     if len(rest) == 0:
-        return out
+        return base, base_rgb, rest, rest_rgb
     lo_r = lo[rest]
     for L in np.unique(lo_r).tolist():
-        sel = rest[lo_r == L]
+        at = np.flatnonzero(lo_r == L)
+        sel = rest[at]
         s0 = np.float32(0.5 ** L)
         c0 = _remap(pyramid[L], (u[sel] - np.float32(0.5)) * s0, (v[sel] - np.float32(0.5)) * s0, cv2.INTER_CUBIC)
         if L + 1 < n_levels:
@@ -103,7 +128,7 @@ def sample_pyramid(pyramid: list[np.ndarray], u: np.ndarray, v: np.ndarray, foot
             c1 = _remap(pyramid[L + 1], (u[sel] - np.float32(0.5)) * s1, (v[sel] - np.float32(0.5)) * s1,
                         cv2.INTER_CUBIC)
             w = frac[sel, None]
-            out[sel] = c0 + (c1 - c0) * w
+            rest_rgb[at] = c0 + (c1 - c0) * w
         else:
-            out[sel] = c0
-    return out
+            rest_rgb[at] = c0
+    return base, base_rgb, rest, rest_rgb
