@@ -15,7 +15,8 @@ def face_adjacency_edges(faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     vertices (E, 2), lower index first."""
     faces = np.asarray(faces, dtype=np.int64)
     corners = faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
-    lo, hi = corners.min(axis=1), corners.max(axis=1)
+    # 1-D minimum / maximum: a reduction along an axis of length 2 is slow in numpy.
+    lo, hi = np.minimum(corners[:, 0], corners[:, 1]), np.maximum(corners[:, 0], corners[:, 1])
     owner = np.repeat(np.arange(len(faces)), 3)
     n = int(faces.max()) + 1 if len(faces) else 1
     # One int64 key per edge: a stable argsort of it is the lexicographic order (lo, hi).

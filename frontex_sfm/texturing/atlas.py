@@ -164,8 +164,25 @@ def proto_charts(faces: np.ndarray, normals: np.ndarray, label: np.ndarray) -> n
     """(F,) int64 chart of connected faces with the same photo ``label`` (F,) and normal
     direction bin (normals (F, 3)): the charts of front_planes, and the groups that share one
     texel density (density.py)."""
-    bins = np.argmax(normals @ _direction_bins().T, axis=1)
-    return _connected_charts(faces, (label.astype(np.int64) + 1) * 32 + bins)
+    return _connected_charts(faces, (label.astype(np.int64) + 1) * 32 + _direction_bin(normals))
+
+
+def _direction_bin(normals: np.ndarray) -> np.ndarray:
+    """(F,) index of the :func:`_direction_bins` direction nearest each normal (F, 3) (the first
+    of equals, as argmax): a running maximum over the 26 directions on 1-D columns, without the
+    (F, 26) product."""
+    comp = [np.ascontiguousarray(normals[:, k], dtype=np.float64) for k in range(3)]
+    best = np.full(len(normals), -np.inf)
+    index = np.zeros(len(normals), dtype=np.int64)
+    for j, d in enumerate(_direction_bins()):
+        score = None
+        for x, dk in zip(comp, d):
+            if dk != 0:  # the zero terms add exactly nothing
+                score = x * dk if score is None else score + x * dk
+        better = score > best
+        best = np.where(better, score, best)
+        index[better] = j
+    return index
 
 
 def _connected_charts(faces: np.ndarray, group: np.ndarray) -> np.ndarray:
@@ -180,8 +197,7 @@ def _connected_charts(faces: np.ndarray, group: np.ndarray) -> np.ndarray:
 
 def _chart_frames(normals: np.ndarray, areas: np.ndarray, chart: np.ndarray, n_charts: int):
     """Per chart: mean unit normal n and in-plane axes (a, c), (n_charts, 3) each."""
-    n = np.zeros((n_charts, 3))
-    np.add.at(n, chart, normals * areas[:, None])
+    n = np.stack([np.bincount(chart, normals[:, d] * areas, n_charts) for d in range(3)], axis=1)
     n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
     up = np.where(np.abs(n[:, 2:3]) < 0.9, [[0.0, 0.0, 1.0]], [[0.0, 1.0, 0.0]])
     a = np.cross(up, n)
@@ -193,38 +209,52 @@ def _chart_frames(normals: np.ndarray, areas: np.ndarray, chart: np.ndarray, n_c
 def _flatten(vertices, faces, normals, areas, chart, tpu):
     """Lay every chart flat on its front plane: (F, 3, 2) texel coordinates from each chart's min corner.
 
-    ``tpu`` is texels per unit, a scalar or (F,) per face (constant within a chart)."""
+    ``tpu`` is texels per unit, a scalar or (F,) per face (constant within a chart). The work is
+    on 1-D columns (per corner and axis): numpy is slow along axes of length 2 or 3."""
     n_charts = int(chart.max()) + 1
     _, a, c = _chart_frames(normals, areas, chart, n_charts)
-    tri = vertices[faces] - vertices[faces[:, 0]].mean(axis=0)  # shifted: float precision
-    pts = np.stack([np.einsum("fkd,fd->fk", tri, a[chart]), np.einsum("fkd,fd->fk", tri, c[chart])], axis=-1)
-    pts *= np.broadcast_to(np.asarray(tpu, dtype=np.float64), (len(faces),))[:, None, None]
-    # Rotate each chart to its principal axes so its bounding rectangle is tight and wide.
-    w = np.repeat(areas, 3)
-    flat = pts.reshape(-1, 2)
-    ch = np.repeat(chart, 3)
-    sw = np.bincount(ch, w, n_charts) + 1e-300
-    mx = np.bincount(ch, w * flat[:, 0], n_charts) / sw
-    my = np.bincount(ch, w * flat[:, 1], n_charts) / sw
-    dx, dy = flat[:, 0] - mx[ch], flat[:, 1] - my[ch]
-    sxx = np.bincount(ch, w * dx * dx, n_charts)
-    syy = np.bincount(ch, w * dy * dy, n_charts)
-    sxy = np.bincount(ch, w * dx * dy, n_charts)
+    centre = vertices[faces[:, 0]].mean(axis=0)  # shifted: float precision
+    scale = np.broadcast_to(np.asarray(tpu, dtype=np.float64), (len(faces),))
+    a_f = [a[chart, d] for d in range(3)]
+    c_f = [c[chart, d] for d in range(3)]
+    xs, ys = [], []
+    for k in range(3):
+        X = [vertices[faces[:, k], d] - centre[d] for d in range(3)]
+        xs.append((X[0] * a_f[0] + X[1] * a_f[1] + X[2] * a_f[2]) * scale)
+        ys.append((X[0] * c_f[0] + X[1] * c_f[1] + X[2] * c_f[2]) * scale)
+    # Rotate each chart to its principal axes so its bounding rectangle is tight and wide
+    # (area-weighted moments of the corners).
+    sw = 3.0 * np.bincount(chart, areas, n_charts) + 1e-300
+    mx = (np.bincount(chart, areas * (xs[0] + xs[1] + xs[2]), n_charts) / sw)[chart]
+    my = (np.bincount(chart, areas * (ys[0] + ys[1] + ys[2]), n_charts) / sw)[chart]
+    dx = [x - mx for x in xs]
+    dy = [y - my for y in ys]
+    sxx = np.bincount(chart, areas * (dx[0] * dx[0] + dx[1] * dx[1] + dx[2] * dx[2]), n_charts)
+    syy = np.bincount(chart, areas * (dy[0] * dy[0] + dy[1] * dy[1] + dy[2] * dy[2]), n_charts)
+    sxy = np.bincount(chart, areas * (dx[0] * dy[0] + dx[1] * dy[1] + dx[2] * dy[2]), n_charts)
     theta = 0.5 * np.arctan2(2 * sxy, sxx - syy)
-    cs, sn = np.cos(theta)[ch], np.sin(theta)[ch]
-    rx, ry = cs * dx + sn * dy, -sn * dx + cs * dy
+    cs, sn = np.cos(theta)[chart], np.sin(theta)[chart]
+    rx = [cs * dx[k] + sn * dy[k] for k in range(3)]
+    ry = [-sn * dx[k] + cs * dy[k] for k in range(3)]
     lo_x = np.full(n_charts, np.inf)
     lo_y = np.full(n_charts, np.inf)
-    np.minimum.at(lo_x, ch, rx)
-    np.minimum.at(lo_y, ch, ry)
-    out = np.stack([rx - lo_x[ch], ry - lo_y[ch]], axis=1).reshape(-1, 3, 2)
+    np.minimum.at(lo_x, chart, np.minimum(np.minimum(rx[0], rx[1]), rx[2]))
+    np.minimum.at(lo_y, chart, np.minimum(np.minimum(ry[0], ry[1]), ry[2]))
+    out = np.empty((len(faces), 3, 2))
+    for k in range(3):
+        out[:, k, 0] = rx[k] - lo_x[chart]
+        out[:, k, 1] = ry[k] - lo_y[chart]
     return out
 
 
 def _chart_extent(local: np.ndarray, chart: np.ndarray, n_charts: int) -> np.ndarray:
     """(n_charts, 2) width and height of each chart's bounding rectangle, texels."""
     ext = np.zeros((n_charts, 2))
-    np.maximum.at(ext, chart, local.max(axis=1))
+    for d in range(2):
+        top = np.maximum(np.maximum(local[:, 0, d], local[:, 1, d]), local[:, 2, d])
+        column = np.zeros(n_charts)
+        np.maximum.at(column, chart, top)
+        ext[:, d] = column
     return ext
 
 
@@ -250,19 +280,25 @@ def shelf_pack(extent: np.ndarray, page_size: int, gutter: int) -> tuple[np.ndar
         raise FrontexError(f"a chart of {size.max()} texels does not fit a page of {page_size}; "
                            "raise max_page_size or the texel size")
     order = np.lexsort((np.arange(len(size)), -size[:, 0], -size[:, 1]))
+    w, h = size[order, 0], size[order, 1]
+    cum = np.concatenate([[0], np.cumsum(w)])
     offset = np.zeros((len(size), 2), dtype=np.int64)
     page = np.zeros(len(size), dtype=np.int64)
-    x = y = shelf_h = p = 0
-    for i in order.tolist():  # one step per chart, not per texel
-        w, h = int(size[i, 0]), int(size[i, 1])
-        if x + w > page_size:
-            x, y, shelf_h = 0, y + shelf_h, 0
-        if y + h > page_size:
-            x, y, shelf_h, p = 0, 0, 0, p + 1
-        offset[i] = (x + gutter, y + gutter)
-        page[i] = p
-        x += w
-        shelf_h = max(shelf_h, h)
+    y = p = 0
+    start = 0
+    # One step per shelf, not per chart: tallest first, so a shelf is as tall as its first
+    # chart, and it takes the charts whose widths add up to at most the page.
+    while start < len(order):
+        end = int(np.searchsorted(cum, cum[start] + page_size, side="right")) - 1
+        shelf_h = int(h[start])
+        if y + shelf_h > page_size:
+            y, p = 0, p + 1
+        idx = order[start:end]
+        offset[idx, 0] = cum[start:end] - cum[start] + gutter
+        offset[idx, 1] = y + gutter
+        page[idx] = p
+        y += shelf_h
+        start = end
     return offset, page, p + 1
 
 

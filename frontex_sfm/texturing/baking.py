@@ -47,8 +47,8 @@ from .silhouettes import EDGE_MARGIN, edge_distance
 from .view_selection import ViewCandidates
 from .visibility import DepthMap
 
-RASTER_CHUNK = 8_000_000  # candidate texels per rasterisation chunk (bounds memory)
-SAMPLE_CHUNK = 262_144  # texels per sampling chunk (fixed: chunking never depends on the thread count)
+RASTER_CHUNK = 32_768  # (face, texel row) pairs per rasterisation chunk
+SAMPLE_CHUNK = 65_536  # texels per sampling chunk (fixed: chunking never depends on the thread count)
 UNSEEN_FILL = ("smooth", "flat", "mark")
 
 
@@ -138,17 +138,20 @@ def rasterize_page(corner_texel: np.ndarray, face_ids: np.ndarray, size: tuple[i
         their face (their sample point must be clamped onto the face).
     """
     width, height = size
-    face_map, border, _ = _rasterize(corner_texel, face_ids, size)
+    code, _ = _rasterize(corner_texel, face_ids, size)
+    border = code < -1
+    face_map = np.where(border, -2 - code, code)
     return face_map.reshape(height, width), border.reshape(height, width)
 
 
 def _rasterize(corner_texel: np.ndarray, face_ids: np.ndarray, size: tuple[int, int]):
-    """:func:`rasterize_page` as flat (H * W,) maps, and the runs of texels each face's square
-    reaches, in face order: a list of (start (R,), count (R,), face id (R,)) per chunk."""
+    """:func:`rasterize_page` as one flat (H * W,) int32 map: the face id of texels whose centre
+    is inside a face, ``-2 - id`` for border texels, -1 for none; and the runs of texels each
+    face's square reaches, in face order: a list of (start (R,), count (R,), face id (R,)) per
+    chunk."""
     width, height = size
-    runs = []
-    face_map = np.full(width * height, -1, dtype=np.int32)
-    border_face = np.full(width * height, -1, dtype=np.int32)
+    runs, border_runs = [], []
+    code = np.full(width * height, -1, dtype=np.int32)
     # Per-face work on 1-D columns (corner k's x and y): numpy is slow along axes of length 3.
     px = [np.ascontiguousarray(corner_texel[:, k, 0], dtype=np.float64) for k in range(3)]
     py = [np.ascontiguousarray(corner_texel[:, k, 1], dtype=np.float64) for k in range(3)]
@@ -194,8 +197,8 @@ def _rasterize(corner_texel: np.ndarray, face_ids: np.ndarray, size: tuple[int, 
     for name in ("in", "touch"):
         columns["row0" + name], columns["row1" + name] = row_first[name], row_last[name]
     y_lo = y_lo.astype(np.int64)
-    # Chunks of faces whose bounding boxes hold at most RASTER_CHUNK texels (bounds memory).
-    cum = np.cumsum(nx * ny)
+    # Chunks of faces with at most RASTER_CHUNK rows in all (the temporaries stay in cache).
+    cum = np.cumsum(ny)
     cuts = np.searchsorted(cum, np.arange(RASTER_CHUNK, int(cum[-1]) if len(cum) else 0, RASTER_CHUNK))
     for idx in np.split(np.arange(len(corner_texel)), np.unique(cuts)):
         if len(idx) == 0:
@@ -227,32 +230,39 @@ def _rasterize(corner_texel: np.ndarray, face_ids: np.ndarray, size: tuple[int, 
         # Inside runs, then the border runs on either side of them (the whole touch run where
         # no centre is inside).
         count = i1 - i0 + 1
-        face_map[_expand_runs(start + i0, count)] = np.repeat(fid, count)
-        count = np.maximum(np.where(inside, np.minimum(i0 - 1, t1), t1) - t0 + 1, 0)
-        border_face[_expand_runs(start + t0, count)] = np.repeat(fid, count)
+        code[_expand_runs(start + i0, count)] = np.repeat(fid, count)
         right_start = np.maximum(i1 + 1, t0)
-        count = np.where(inside, np.maximum(t1 - right_start + 1, 0), 0)
-        border_face[_expand_runs(start + right_start, count)] = np.repeat(fid, count)
+        border_runs.append((start + t0, np.maximum(np.where(inside, np.minimum(i0 - 1, t1), t1) - t0 + 1, 0),
+                            start + right_start, np.where(inside, np.maximum(t1 - right_start + 1, 0), 0), fid))
         runs.append((start + t0, np.maximum(t1 - t0 + 1, 0), fid))
-    border = (face_map < 0) & (border_face >= 0)
-    face_map[border] = border_face[border]
-    return face_map, border, runs
+    # Border runs after all inside runs: a texel whose centre is inside some face keeps it; of
+    # the others, the last face whose square reaches them (in face order) takes them.
+    for left, n_left, right, n_right, fid in border_runs:
+        lin = np.concatenate([_expand_runs(left, n_left), _expand_runs(right, n_right)])
+        f = np.concatenate([np.repeat(fid, n_left), np.repeat(fid, n_right)])
+        free = np.flatnonzero(code[lin] < 0)
+        code[lin[free]] = -2 - f[free]
+    return code, runs
 
 
-def _owned_texels(face_map: np.ndarray, runs) -> tuple[np.ndarray, np.ndarray]:
-    """(lin, face) int32 of every texel of the page in the order of the faces (and, within a
-    face, rows and columns): each texel lies in the run of every face whose square reaches it,
-    and is kept in the run of the face that owns it in ``face_map``."""
-    lins, faces = [], []
+def _owned_texels(code: np.ndarray, runs) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(lin, face) int32 and border (bool) of every texel of the page (``code``:
+    :func:`_rasterize`) in the order of the faces (and, within a face, rows and columns): each
+    texel lies in the run of every face whose square reaches it, and is kept in the run of the
+    face that owns it."""
+    lins, faces, borders = [], [], []
     for start, count, fid in runs:
         lin = _expand_runs(start, count)
         face = np.repeat(fid, count)
-        keep = face_map[lin] == face
+        c = code[lin]
+        border = c == -2 - face
+        keep = np.flatnonzero((c == face) | border)
         lins.append(lin[keep].astype(np.int32))
         faces.append(face[keep])
+        borders.append(border[keep])
     if not lins:
-        return np.zeros(0, dtype=np.int32), np.zeros(0, dtype=np.int32)
-    return np.concatenate(lins), np.concatenate(faces)
+        return np.zeros(0, dtype=np.int32), np.zeros(0, dtype=np.int32), np.zeros(0, dtype=bool)
+    return np.concatenate(lins), np.concatenate(faces), np.concatenate(borders)
 
 
 def _expand_runs(start: np.ndarray, count: np.ndarray) -> np.ndarray:
@@ -368,11 +378,10 @@ def _page_texels(atlas: Atlas, page_index: int, best: np.ndarray, n_views: int) 
     size = atlas.page_sizes[page_index]
     on_page = np.flatnonzero(atlas.face_page == page_index)
     on_page = on_page[np.argsort(best[on_page], kind="stable")]  # by best photo, then face id
-    face_map, border_map, runs = _rasterize(atlas.corner_texel[on_page], on_page.astype(np.int32), size)
-    lin, face = _owned_texels(face_map, runs)
-    del face_map, runs
-    border = np.flatnonzero(border_map[lin])
-    del border_map
+    code, runs = _rasterize(atlas.corner_texel[on_page], on_page.astype(np.int32), size)
+    lin, face, border = _owned_texels(code, runs)
+    del code, runs
+    border = np.flatnonzero(border)
     width = size[0]
     px = (lin % width).astype(np.float32) + np.float32(0.5)
     py = (lin // width).astype(np.float32) + np.float32(0.5)

@@ -72,20 +72,64 @@ class TexelDensity:
 
 def photo_density_of(view: View, vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """(F,) photo pixels per scene unit along each face's least foreshortened direction in
-    ``view``, at the centroid, through the full camera model (central differences of 1e-4 of the
-    depth); 0 where the photo cannot project the face."""
-    tri = vertices[faces]
-    centroid = tri.mean(axis=1)
-    e1 = tri[:, 1] - tri[:, 0]
-    n = np.cross(e1, tri[:, 2] - tri[:, 0])
-    t1 = e1 / np.maximum(np.linalg.norm(e1, axis=1, keepdims=True), 1e-300)
-    t2 = np.cross(n, t1)
-    t2 /= np.maximum(np.linalg.norm(t2, axis=1, keepdims=True), 1e-300)
-    h = 1e-4 * np.maximum(np.abs(centroid @ view.R[2] + view.t[2]), 1e-12)[:, None]
+    ``view``, at the centroid, through the full camera model (pinhole: the projection's exact
+    Jacobian; others: central differences of 1e-4 of the depth); 0 where the photo cannot
+    project the face."""
+    return _density_at(view, *_face_frames(vertices, faces))
+
+
+def _face_frames(vertices: np.ndarray, faces: np.ndarray):
+    """Per face, as 1-D columns (x, y, z lists of (F,) arrays): centroid, and two orthonormal
+    in-plane directions t1 (along the first edge) and t2."""
+    corner = [[vertices[faces[:, k], d] for d in range(3)] for k in range(3)]
+    centroid = [(corner[0][d] + corner[1][d] + corner[2][d]) / 3.0 for d in range(3)]
+    e1 = [corner[1][d] - corner[0][d] for d in range(3)]
+    e2 = [corner[2][d] - corner[0][d] for d in range(3)]
+    n = _cross(e1, e2)
+    t1 = _unit(e1)
+    t2 = _unit(_cross(n, t1))
+    return centroid, t1, t2
+
+
+def _cross(a, b):
+    return [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+
+
+def _unit(a):
+    norm = np.maximum(np.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2]), 1e-300)
+    return [a[d] / norm for d in range(3)]
+
+
+def _rotate(view: View, p, translate: bool):
+    """R p (+ t): camera-frame columns of world columns p."""
+    R, t = view.R, view.t
+    return [R[i, 0] * p[0] + R[i, 1] * p[1] + R[i, 2] * p[2] + (t[i] if translate else 0.0) for i in range(3)]
+
+
+def _density_at(view: View, centroid, t1, t2) -> np.ndarray:
+    """:func:`photo_density_of` from the faces' frames (:func:`_face_frames`, columns)."""
+    if view.is_pinhole:
+        # u = fx X / Z + cx, v = fy Y / Z + cy: d(u, v) / d(scene) along t = J (R t).
+        K = view.K
+        X, Y, Z = _rotate(view, centroid, True)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            inv = 1.0 / Z
+            cols = []
+            for t in (t1, t2):
+                dX, dY, dZ = _rotate(view, t, False)
+                cols.append((K[0, 0] * (dX - X * inv * dZ) * inv, K[1, 1] * (dY - Y * inv * dZ) * inv))
+        a = cols[0][0] ** 2 + cols[0][1] ** 2
+        b = cols[0][0] * cols[1][0] + cols[0][1] * cols[1][1]
+        d = cols[1][0] ** 2 + cols[1][1] ** 2
+        s1 = np.sqrt(0.5 * (a + d) + np.sqrt(0.25 * (a - d) ** 2 + b * b))
+        return np.nan_to_num(np.where(Z > 1e-12, s1, 0.0), nan=0.0, posinf=0.0)
+    c = np.stack(centroid, axis=1)
+    h = 1e-4 * np.maximum(np.abs(c @ view.R[2] + view.t[2]), 1e-12)[:, None]
     cols = []
     for t in (t1, t2):
-        plus, _ = project_points(view, centroid + h * t)
-        minus, _ = project_points(view, centroid - h * t)
+        t = np.stack(t, axis=1)
+        plus, _ = project_points(view, c + h * t)
+        minus, _ = project_points(view, c - h * t)
         cols.append((plus - minus) / (2 * h))
     a = np.einsum("ij,ij->i", cols[0], cols[0])
     b = np.einsum("ij,ij->i", cols[0], cols[1])
@@ -97,9 +141,13 @@ def photo_density_of(view: View, vertices: np.ndarray, faces: np.ndarray) -> np.
 def photo_density(views: list[View], vertices: np.ndarray, faces: np.ndarray, label: np.ndarray) -> np.ndarray:
     """(F,) :func:`photo_density_of` each face in its photo ``label`` (F,) (-1: 0)."""
     out = np.zeros(len(faces))
-    for v in np.unique(label[label >= 0]).tolist():
-        sel = np.flatnonzero(label == v)
-        out[sel] = photo_density_of(views[v], vertices, faces[sel])
+    centroid, t1, t2 = _face_frames(vertices, faces)
+    order = np.argsort(label, kind="stable")
+    bounds = np.concatenate([[0], np.cumsum(np.bincount(label.astype(np.int64) + 1, minlength=len(views) + 1))])
+    for v in range(len(views)):
+        sel = order[bounds[v + 1]:bounds[v + 2]]
+        if len(sel):
+            out[sel] = _density_at(views[v], *([[c[sel] for c in col] for col in (centroid, t1, t2)]))
     return out
 
 
