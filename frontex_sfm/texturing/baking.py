@@ -144,13 +144,13 @@ def rasterize_page(corner_texel: np.ndarray, face_ids: np.ndarray, size: tuple[i
     return face_map.reshape(height, width), border.reshape(height, width)
 
 
-def _rasterize(corner_texel: np.ndarray, face_ids: np.ndarray, size: tuple[int, int]):
+def _rasterize(corner_texel: np.ndarray, face_ids: np.ndarray, size: tuple[int, int], threads: int | None = 1):
     """:func:`rasterize_page` as one flat (H * W,) int32 map: the face id of texels whose centre
     is inside a face, ``-2 - id`` for border texels, -1 for none; and the runs of texels each
     face's square reaches, in face order: a list of (start (R,), count (R,), face id (R,)) per
-    chunk."""
+    chunk. The chunks' runs are found on ``threads`` threads and written in chunk order."""
     width, height = size
-    runs, border_runs = [], []
+    runs = []
     code = np.full(width * height, -1, dtype=np.int32)
     # Per-face work on 1-D columns (corner k's x and y): numpy is slow along axes of length 3.
     px = [np.ascontiguousarray(corner_texel[:, k, 0], dtype=np.float64) for k in range(3)]
@@ -200,9 +200,10 @@ def _rasterize(corner_texel: np.ndarray, face_ids: np.ndarray, size: tuple[int, 
     # Chunks of faces with at most RASTER_CHUNK rows in all (the temporaries stay in cache).
     cum = np.cumsum(ny)
     cuts = np.searchsorted(cum, np.arange(RASTER_CHUNK, int(cum[-1]) if len(cum) else 0, RASTER_CHUNK))
-    for idx in np.split(np.arange(len(corner_texel)), np.unique(cuts)):
-        if len(idx) == 0:
-            continue
+    chunks = [idx for idx in np.split(np.arange(len(corner_texel)), np.unique(cuts)) if len(idx)]
+
+    def spans(idx):
+        """The chunk's inside texels (lin, face), its border texels (lin, face) and its touch runs."""
         rows = ny[idx]
         sl = slice(int(idx[0]), int(idx[-1]) + 1)
 
@@ -213,7 +214,7 @@ def _rasterize(corner_texel: np.ndarray, face_ids: np.ndarray, size: tuple[int, 
         yc = y + 0.5
         qL = [col(f"qL{k}") for k in range(3)]
         qU = [col(f"qU{k}") for k in range(3)]
-        spans = []
+        out = []
         for name in ("in", "touch"):
             first = np.maximum(np.maximum(qL[0] * yc + col(f"rL{name}0"), qL[1] * yc + col(f"rL{name}1")),
                                qL[2] * yc + col(f"rL{name}2"))
@@ -222,44 +223,51 @@ def _rasterize(corner_texel: np.ndarray, face_ids: np.ndarray, size: tuple[int, 
                               qU[2] * yc + col(f"rU{name}2"))
             last = np.minimum(np.floor(last, out=last), col("x1"))
             last[(y < col("row0" + name)) | (y > col("row1" + name))] = -1.0
-            spans.append((first.astype(np.int64), np.maximum(last, first - 1).astype(np.int64)))
-        (i0, i1), (t0, t1) = spans
+            out.append((first.astype(np.int64), np.maximum(last, first - 1).astype(np.int64)))
+        (i0, i1), (t0, t1) = out
         start = y * width
         fid = np.repeat(face_ids[sl].astype(np.int32), rows)
         inside = i1 >= i0
-        # Inside runs, then the border runs on either side of them (the whole touch run where
-        # no centre is inside).
         count = i1 - i0 + 1
-        code[_expand_runs(start + i0, count)] = np.repeat(fid, count)
-        right_start = np.maximum(i1 + 1, t0)
-        border_runs.append((start + t0, np.maximum(np.where(inside, np.minimum(i0 - 1, t1), t1) - t0 + 1, 0),
-                            start + right_start, np.where(inside, np.maximum(t1 - right_start + 1, 0), 0), fid))
-        runs.append((start + t0, np.maximum(t1 - t0 + 1, 0), fid))
-    # Border runs after all inside runs: a texel whose centre is inside some face keeps it; of
+        inside_texels = (_expand_runs(start + i0, count), np.repeat(fid, count))
+        # The border runs on either side of the inside run (the whole touch run where no centre
+        # is inside).
+        n_left = np.maximum(np.where(inside, np.minimum(i0 - 1, t1), t1) - t0 + 1, 0)
+        right = np.maximum(i1 + 1, t0)
+        n_right = np.where(inside, np.maximum(t1 - right + 1, 0), 0)
+        border_texels = (np.concatenate([_expand_runs(start + t0, n_left), _expand_runs(start + right, n_right)]),
+                         np.concatenate([np.repeat(fid, n_left), np.repeat(fid, n_right)]))
+        return inside_texels, border_texels, (start + t0, np.maximum(t1 - t0 + 1, 0), fid)
+
+    border_texels = []
+    for inside, border, run in thread_map(spans, chunks, threads):
+        code[inside[0]] = inside[1]
+        border_texels.append(border)
+        runs.append(run)
+    # Border texels after all inside ones: a texel whose centre is inside some face keeps it; of
     # the others, the last face whose square reaches them (in face order) takes them.
-    for left, n_left, right, n_right, fid in border_runs:
-        lin = np.concatenate([_expand_runs(left, n_left), _expand_runs(right, n_right)])
-        f = np.concatenate([np.repeat(fid, n_left), np.repeat(fid, n_right)])
+    for lin, f in border_texels:
         free = np.flatnonzero(code[lin] < 0)
         code[lin[free]] = -2 - f[free]
     return code, runs
 
 
-def _owned_texels(code: np.ndarray, runs) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _owned_texels(code: np.ndarray, runs, threads: int | None = 1) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(lin, face) int32 and border (bool) of every texel of the page (``code``:
     :func:`_rasterize`) in the order of the faces (and, within a face, rows and columns): each
     texel lies in the run of every face whose square reaches it, and is kept in the run of the
     face that owns it."""
-    lins, faces, borders = [], [], []
-    for start, count, fid in runs:
+    def owned(run):
+        start, count, fid = run
         lin = _expand_runs(start, count)
         face = np.repeat(fid, count)
         c = code[lin]
         border = c == -2 - face
         keep = np.flatnonzero((c == face) | border)
-        lins.append(lin[keep].astype(np.int32))
-        faces.append(face[keep])
-        borders.append(border[keep])
+        return lin[keep].astype(np.int32), face[keep], border[keep]
+
+    parts = list(thread_map(owned, runs, threads))
+    lins, faces, borders = [p[0] for p in parts], [p[1] for p in parts], [p[2] for p in parts]
     if not lins:
         return np.zeros(0, dtype=np.int32), np.zeros(0, dtype=np.int32), np.zeros(0, dtype=bool)
     return np.concatenate(lins), np.concatenate(faces), np.concatenate(borders)
@@ -374,12 +382,12 @@ class _Page:
                 slice(int(self.face_start[v + 1]), int(self.face_start[v + 2])))
 
 
-def _page_texels(atlas: Atlas, page_index: int, best: np.ndarray, n_views: int) -> _Page:
+def _page_texels(atlas: Atlas, page_index: int, best: np.ndarray, n_views: int, threads: int | None = 1) -> _Page:
     size = atlas.page_sizes[page_index]
     on_page = np.flatnonzero(atlas.face_page == page_index)
     on_page = on_page[np.argsort(best[on_page], kind="stable")]  # by best photo, then face id
-    code, runs = _rasterize(atlas.corner_texel[on_page], on_page.astype(np.int32), size)
-    lin, face, border = _owned_texels(code, runs)
+    code, runs = _rasterize(atlas.corner_texel[on_page], on_page.astype(np.int32), size, threads)
+    lin, face, border = _owned_texels(code, runs, threads)
     del code, runs
     border = np.flatnonzero(border)
     width = size[0]
@@ -672,10 +680,13 @@ class _Baker:
                 else base_rgb
             out[rest] = rest_rgb
             return out
-        out = np.empty((len(u), 3), dtype=np.uint8)
         # The photo's own pixel values (most texels) through the per-value table: exact.
-        out[base] = base_rgb if lut is None else cv2.LUT(base_rgb.reshape(-1, 1, 3), lut).reshape(-1, 3)
-        out[rest] = _round_colours(rest_rgb)
+        base_out = base_rgb if lut is None else cv2.LUT(base_rgb.reshape(-1, 1, 3), lut).reshape(-1, 3)
+        if len(rest) == 0:
+            return base_out
+        out = np.empty((len(u), 3), dtype=np.uint8)
+        _rows(out)[base] = _rows(base_out)
+        _rows(out)[rest] = _rows(_round_colours(rest_rgb))
         return out
 
     def paint(self, v: int):
@@ -712,8 +723,10 @@ class _Baker:
                     face = page.face[t] if not maps.pinhole else None
                     u, vv, _, foot = maps.project(maps.expander(part, fsl), page.px[t], page.py[t],
                                                   footprint=True, face=face)
+                    if len(mine) < t.stop - t.start:
+                        u, vv, foot = u[mine], vv[mine], foot[mine]
                     idx_parts.append(mine + t.start)
-                    colour_parts.append(self._colours(v, pyramid, u[mine], vv[mine], foot[mine], lut))
+                    colour_parts.append(self._colours(v, pyramid, u, vv, foot, lut))
             extra = self.extra[p].get(v)
             if extra is not None and len(extra):
                 maps = _PhotoMaps(view, self, np.unique(page.face[extra]))
@@ -728,12 +741,17 @@ class _Baker:
                 if self.colours is not None:
                     self.colours[p][idx] = col
                 else:  # photos paint disjoint texels: the threads write without a lock
-                    self.images[p].reshape(-1, 3)[page.lin[idx]] = col
+                    np.put(_rows(self.images[p]), page.lin[idx], _rows(col))
                 n_painted += len(idx)
         if self.blend is not None:
             self.blend.sample(v, view, pyramid, self.depth_maps[v],
                               self.correction.apply if self.correction is not None else None)
         return n_painted
+
+
+def _rows(rgb: np.ndarray) -> np.ndarray:
+    """(..., 3) uint8 as a 1-D array of 3-byte items (a view): one fancy index per texel, not three."""
+    return np.ascontiguousarray(rgb).reshape(-1, 3).view(np.dtype((np.void, 3))).reshape(-1)
 
 
 def _round_colours(colours: np.ndarray) -> np.ndarray:
@@ -779,7 +797,7 @@ def bake(vertices: np.ndarray, faces: np.ndarray, atlas: Atlas, candidates: View
     best = candidates.view[:, 0]
     for page_index, size in enumerate(atlas.page_sizes):
         log.info("page %d/%d: rasterising %dx%d texels", page_index + 1, len(atlas.page_sizes), size[0], size[1])
-        baker.pages.append(_page_texels(atlas, page_index, best, len(views)))
+        baker.pages.append(_page_texels(atlas, page_index, best, len(views), threads))
     n_texels = sum(len(p.lin) for p in baker.pages)
     lap("rasterise")
     log.info("baking: %d chart texels; testing them against %d photo(s) (depth maps, silhouettes)",
