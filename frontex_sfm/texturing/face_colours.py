@@ -19,7 +19,7 @@ import numpy as np
 
 from .. import photos
 from ..cameras.view import View
-from ..progress import log
+from ..progress import Progress, log
 from .parallel import thread_map
 from .sampling import build_pyramid, sample_trilinear
 from .view_selection import ViewCandidates
@@ -150,7 +150,8 @@ def sample_face_colours(views: list[View], depth_maps: list[DepthMap], vertices:
     radius = np.maximum(blur_px * factors.max() / np.maximum(ppu_min, 1e-12), 0.5 * spacing)
     # The (sample, candidate) entries of every photo, by one sort instead of a pass per photo.
     flat = cand.ravel()
-    order = np.argsort(flat, kind="stable")
+    # (16-bit keys sort by radix: several times faster than a merge sort of 32-bit ones.)
+    order = np.argsort(flat.astype(np.int16) if len(views) < 2**15 else flat, kind="stable")
     bounds = np.searchsorted(flat[order], np.arange(len(views) + 1))
 
     def sample_photo(v: int):
@@ -170,9 +171,12 @@ def sample_face_colours(views: list[View], depth_maps: list[DepthMap], vertices:
 
     # Photos are read and sampled on threads (decoding and remapping release the GIL), at most
     # a few in memory at once; their samples are stored in photo order.
-    for v, result in enumerate(thread_map(sample_photo, range(len(views)), threads)):
-        if result is not None:
-            rows, ks, values = result
-            colour[rows, ks] = values
-            log.debug("face colours: %s, %d samples", views[v].name, len(rows))
+    with Progress(len(views), "photos sampled", "photo") as bar:
+        for v, result in enumerate(thread_map(sample_photo, range(len(views)), threads)):
+            n = 0
+            if result is not None:
+                rows, ks, values = result
+                colour[rows, ks] = values
+                n = len(rows)
+            bar.step("  colour samples %d/%d: %s, %d samples", v + 1, len(views), views[v].name, n)
     return FaceColours(face=face, colour=colour, n_faces=len(faces))
