@@ -430,11 +430,11 @@ class _PhotoMaps:
         self.cols = {"ox": ox[faces], "oy": oy[faces]}
         if self.pinhole:
             P = view.K @ np.concatenate([view.R, view.t[:, None]], axis=1)
-            G = baker.G  # (4, 3, F): rows of [[A, A o + b], [0, 0, 1]]
+            # (3, 3, n): the faces' rows of [A, A o + b], gathered once (not once per coefficient).
+            G = baker.G[:3].reshape(9, -1)[:, faces].reshape(3, 3, -1)
             for i in range(3):
                 for j in range(3):
-                    acc = P[i, 3] * (j == 2) + P[i, 0] * G[0, j][faces] + P[i, 1] * G[1, j][faces] \
-                        + P[i, 2] * G[2, j][faces]
+                    acc = P[i, 3] * (j == 2) + P[i, 0] * G[0, j] + P[i, 1] * G[1, j] + P[i, 2] * G[2, j]
                     self.cols[f"c{3 * i + j}"] = acc.astype(np.float32)
         for key, value in (extra or {}).items():
             self.cols[key] = value[faces]
@@ -594,7 +594,8 @@ class _Baker:
         rank: (seen, clean), (n,) bool each."""
         v, rank, per_page = job
         self._prepare_photo(v)
-        face_ids = np.flatnonzero(self.candidates.view[:, rank] == v)
+        # Only the faces of the texels asked about (few: those still without a photo).
+        face_ids = np.unique(np.concatenate([page.face[idx] for page, idx in zip(self.pages, per_page)]))
         maps = _PhotoMaps(self.views[v], self, face_ids, {"margin": self._margin(v, rank, face_ids)})
         out = []
         for page, idx_all in zip(self.pages, per_page):
