@@ -40,8 +40,8 @@ from .. import photos
 from ..errors import FrontexError
 from ..progress import Progress, log
 from .adjacency import face_adjacency
-from .fill import fill_holes, fill_outward
-from .parallel import thread_map
+from .fill import fill_holes, fill_outward, nearest_known
+from .parallel import in_background, thread_map
 from .sampling import barycentric, build_pyramid, sample_pyramid, sample_pyramid_parts, sample_trilinear  # noqa: F401 (re-exported)
 from .silhouettes import EDGE_MARGIN, edge_distance
 from .view_selection import ViewCandidates
@@ -857,7 +857,7 @@ def bake(vertices: np.ndarray, faces: np.ndarray, atlas: Atlas, candidates: View
         texels_of_face += np.bincount(page.face, minlength=len(faces))
         unseen_of_face += np.bincount(page.face[no_photo], minlength=len(faces))
         result.pages.append(_finish_page(page, baker.images[p], painted[p], no_photo, atlas.chart_of_face,
-                                         lone_colour, unseen_fill, unseen_colour, lap))
+                                         lone_colour, unseen_fill, unseen_colour, lap, threads))
         baker.images[p] = None
     result.texels_unseen -= silhouette
     result.unseen_area = float(np.sum(area * unseen_of_face / np.maximum(texels_of_face, 1)))
@@ -907,13 +907,17 @@ def _lone_chart_colours(faces: np.ndarray, area: np.ndarray, pages: list[_Page],
 
 def _finish_page(page: _Page, image: np.ndarray, painted: np.ndarray, no_photo: np.ndarray,
                  chart_of_face: np.ndarray, lone_colour, unseen_fill: str, unseen_colour,
-                 lap=lambda part: None) -> np.ndarray:
+                 lap=lambda part: None, threads: int | None = 1) -> np.ndarray:
     """The page (H, W, 3) uint8 with its painted texels: holes filled within their charts
     (fill.py), charts without any painted texel one flat colour each (``lone_colour()``), unseen
     texels marked with ``unseen_colour`` for "mark", the rest of the page filled outward from the
-    charts."""
+    charts (whose nearest-texel map, a function of the chart mask only, is computed on a thread
+    of its own meanwhile)."""
     width, height = page.size
     flat = image.reshape(-1, 3)
+    on_chart = np.zeros((height, width), dtype=bool)
+    on_chart.reshape(-1)[page.lin] = True
+    nearest = in_background(nearest_known, on_chart, threads=threads) if not on_chart.all() else None
     holes = np.flatnonzero(~painted)
     if len(holes):
         holes = holes[np.argsort(page.lin[holes], kind="stable")]  # fill_holes wants them ascending
@@ -928,9 +932,7 @@ def _finish_page(page: _Page, image: np.ndarray, painted: np.ndarray, no_photo: 
     if unseen_fill == "mark":
         flat[page.lin[no_photo]] = np.asarray(unseen_colour, dtype=np.uint8)
     lap("fill")
-    on_chart = np.zeros((height, width), dtype=bool)
-    on_chart.reshape(-1)[page.lin] = True
-    image = fill_outward(image, on_chart)
+    image = fill_outward(image, on_chart, nearest() if nearest is not None else None)
     lap("gutter")
     return image
 

@@ -175,13 +175,22 @@ def _two_grid(idx: np.ndarray, holes: np.ndarray, width: int, comp: np.ndarray, 
     return np.where(wsum[:, None] > 0, acc / np.maximum(wsum, 1e-300)[:, None], value[cell[:len(lin)]])
 
 
-def fill_outward(page: np.ndarray, known: np.ndarray) -> np.ndarray:
+def nearest_known(known: np.ndarray) -> np.ndarray:
+    """(H, W) int32 label of the known texel nearest each texel of ``known`` (H, W) bool: 1 + its
+    index among the known texels in raster order (OpenCV's distance transform, DIST_LABEL_PIXEL).
+    It depends on the mask only, so it can be computed while the colours are still being made."""
+    _, label = cv2.distanceTransformWithLabels((~known).astype(np.uint8), cv2.DIST_L2, 3,
+                                               labelType=cv2.DIST_LABEL_PIXEL)
+    return label
+
+
+def fill_outward(page: np.ndarray, known: np.ndarray, label: np.ndarray | None = None) -> np.ndarray:
     """Give every texel not ``known`` (H, W) bool the colour of the nearest known texel.
 
     The gutters around the charts (and everything beyond them) thus continue the charts' border
     colours outward, so bilinear filtering and mipmaps never read an empty texel. One call of
-    OpenCV's distance transform with labels (DIST_LABEL_PIXEL numbers the known texels in raster
-    order) for a whole page.
+    OpenCV's distance transform with labels (:func:`nearest_known`, or its result ``label``
+    computed beforehand) for a whole page.
 
     Args:
         page: (H, W, 3) uint8 colours (anything where not known).
@@ -190,9 +199,12 @@ def fill_outward(page: np.ndarray, known: np.ndarray) -> np.ndarray:
         return page
     if not known.any():
         return np.zeros_like(page)
-    _, label = cv2.distanceTransformWithLabels((~known).astype(np.uint8), cv2.DIST_L2, 3,
-                                               labelType=cv2.DIST_LABEL_PIXEL)
-    # Texels moved as 4-byte words (RGBA): one gather instead of three.
+    if label is None:
+        label = nearest_known(known)
+    # Texels moved as 4-byte words (RGBA): one gather instead of three; entry 0 of the table
+    # stands for label 0, which the transform never gives.
     words = cv2.cvtColor(page, cv2.COLOR_RGB2RGBA).view(np.uint32).reshape(-1)
-    out = np.take(words[known.reshape(-1)], label.reshape(-1) - 1).view(np.uint8)
+    table = np.zeros(int(np.count_nonzero(known)) + 1, dtype=np.uint32)
+    table[1:] = words[known.reshape(-1)]
+    out = np.take(table, label.reshape(-1)).view(np.uint8)
     return cv2.cvtColor(out.reshape(page.shape[0], page.shape[1], 4), cv2.COLOR_RGBA2RGB)

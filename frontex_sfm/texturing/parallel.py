@@ -8,7 +8,7 @@ is computed the same way whatever the thread count, so the output does not depen
 from __future__ import annotations
 
 import os
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import Future, ThreadPoolExecutor
 from typing import Callable, Iterable, Iterator, TypeVar
 
 T = TypeVar("T")
@@ -44,3 +44,15 @@ def thread_map(fn: Callable[[T], R], items: Iterable[T], threads: int | None = N
                 yield pending.pop(0).result()
         for future in pending:
             yield future.result()
+
+
+def in_background(fn: Callable[..., R], *args, threads: int | None = None) -> Callable[[], R]:
+    """Start ``fn(*args)`` on a thread of its own when ``threads`` allows more than one, so it
+    runs while the caller goes on; returns the function that waits for (or, with one thread,
+    computes) the result. The result is the same either way."""
+    if resolve_threads(threads) == 1:
+        return lambda: fn(*args)
+    pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="frontex-bg")
+    future: Future = pool.submit(fn, *args)
+    pool.shutdown(wait=False)
+    return future.result
