@@ -2,7 +2,15 @@
 
 from __future__ import annotations
 
+import hashlib
+import threading
+
 import numpy as np
+
+# The labelling, the atlas's charts and the baking's lone-chart colours all ask for the adjacency
+# of the same faces: the last result is kept (read-only), keyed by the faces' bytes.
+_last: dict = {}
+_lock = threading.Lock()
 
 
 def face_adjacency(faces: np.ndarray) -> np.ndarray:
@@ -12,8 +20,22 @@ def face_adjacency(faces: np.ndarray) -> np.ndarray:
 
 def face_adjacency_edges(faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Pairs of faces that share an edge, (E, 2) as :func:`face_adjacency`, and the edge's two
-    vertices (E, 2), lower index first."""
-    faces = np.asarray(faces, dtype=np.int64)
+    vertices (E, 2), lower index first. Both read-only (the last result is shared)."""
+    faces = np.ascontiguousarray(faces, dtype=np.int64)
+    key = (faces.shape, hashlib.sha1(faces.data).digest())
+    with _lock:
+        if _last.get("key") == key:
+            return _last["value"]
+    value = _adjacency_edges(faces)
+    for array in value:
+        array.flags.writeable = False
+    with _lock:
+        _last.clear()
+        _last.update(key=key, value=value)
+    return value
+
+
+def _adjacency_edges(faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     corners = faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
     # 1-D minimum / maximum: a reduction along an axis of length 2 is slow in numpy.
     lo, hi = np.minimum(corners[:, 0], corners[:, 1]), np.maximum(corners[:, 0], corners[:, 1])

@@ -202,7 +202,8 @@ def plan_density(views: list[View], vertices: np.ndarray, faces: np.ndarray, nor
     else:
         mode = "fixed"
         tpu = np.where(seen, 1.0 / float(texel_size), 0.0)
-    reference = 1.0 / _median_texel_size(tpu[seen], areas[seen])
+    median = _median_texel_size(tpu[seen], areas[seen])
+    reference = 1.0 / median
     tpu = np.where(seen, tpu, UNSEEN_SCALE * reference)
     cap_scale = 1.0
     if mode == "per_chart":
@@ -217,6 +218,7 @@ def plan_density(views: list[View], vertices: np.ndarray, faces: np.ndarray, nor
     full = float(np.mean(tpu[seen] >= FULL_RESOLUTION_TOLERANCE * density[seen]))
     sizes = 1.0 / tpu[seen]
     return TexelDensity(texels_per_unit=tpu, photo_density=density, mode=mode, cap_scale=cap_scale,
-                        texel_size=_median_texel_size(tpu[seen], areas[seen]),
+                        # the same seen densities unless scaled: the same median
+                        texel_size=median if cap_scale == 1.0 else _median_texel_size(tpu[seen], areas[seen]),
                         texel_size_range=(float(sizes.min()), float(sizes.max())),
                         full_resolution_share=full, charts=charts)
