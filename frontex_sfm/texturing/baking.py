@@ -923,7 +923,8 @@ def _finish_page(page: _Page, image: np.ndarray, painted: np.ndarray, no_photo: 
         holes = holes[np.argsort(page.lin[holes], kind="stable")]  # fill_holes wants them ascending
         chart_map = np.full(width * height, -1, dtype=np.int32)
         chart_map[page.lin] = chart_of_face[page.face]
-        unanchored = fill_holes(image, chart_map, page.lin[holes], "flat" if unseen_fill == "flat" else "smooth")
+        unanchored = fill_holes(image, chart_map, page.lin[holes], "flat" if unseen_fill == "flat" else "smooth",
+                                threads)
         del chart_map
         if unanchored.any():
             lone = holes[unanchored]

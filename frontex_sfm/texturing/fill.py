@@ -23,6 +23,8 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 from scipy.sparse.linalg import splu
 
+from .parallel import resolve_threads, thread_map
+
 THIN = 3  # texels: holes no deeper than this are relaxed, not solved
 JACOBI_STEPS = 24  # sweeps for thin holes (error x ~0.7 per sweep at depth 3: 1e-4 after 24)
 COARSE = 4  # thick holes: the membrane solved on cells of COARSE x COARSE texels first
@@ -43,7 +45,8 @@ def _neighbours(hole_lin: np.ndarray, chart_map: np.ndarray, width: int) -> np.n
     return out
 
 
-def fill_holes(page: np.ndarray, chart_map: np.ndarray, holes: np.ndarray, mode: str = "smooth") -> np.ndarray:
+def fill_holes(page: np.ndarray, chart_map: np.ndarray, holes: np.ndarray, mode: str = "smooth",
+               threads: int | None = 1) -> np.ndarray:
     """Fill the hole texels of every chart from the chart's painted texels (in place).
 
     Args:
@@ -52,6 +55,7 @@ def fill_holes(page: np.ndarray, chart_map: np.ndarray, holes: np.ndarray, mode:
             not holes count as painted.
         holes: (M,) linear indices (y * W + x) of the texels to fill, ascending.
         mode: "smooth" (membrane) or "flat" (mean of the painted texels around each hole).
+        threads: for the sweeps (the result is the same for every count).
 
     Returns:
         (M,) bool: the holes that had no painted texel of their chart around them (not filled).
@@ -97,12 +101,29 @@ def fill_holes(page: np.ndarray, chart_map: np.ndarray, holes: np.ndarray, mode:
         thick_idx = np.flatnonzero(solve & thick)
         if len(thick_idx):
             values[thick_idx] = _two_grid(thick_idx, holes, width, comp, nb, boundary, flat)
-        idx = np.flatnonzero(solve)
-        values[idx] = _relax(graph[idx][:, idx], rhs[idx], degree[idx], values[idx],
-                             JACOBI_STEPS if len(thick_idx) == 0 else FINE_STEPS)
+        steps = JACOBI_STEPS if len(thick_idx) == 0 else FINE_STEPS
+        # Holes of different components never meet: the sweeps run on groups of whole components
+        # on the threads, each texel's sums the same as in one system.
+        parts = _component_groups(np.flatnonzero(solve), comp, threads)
+        for idx, x in zip(parts, thread_map(lambda idx: _relax(graph[idx][:, idx], rhs[idx], degree[idx], values[idx],
+                                                                steps), parts, threads)):
+            values[idx] = x
     keep = np.flatnonzero(solve)
     flat[holes[keep]] = np.clip(np.rint(values[keep]), 0, 255).astype(np.uint8)
     return ~solve
+
+
+def _component_groups(idx: np.ndarray, comp: np.ndarray, threads: int | None) -> list[np.ndarray]:
+    """``idx`` (ascending) cut into ``threads`` groups of whole components ``comp[idx]`` of about
+    equal size (one group when small), each ascending."""
+    n = resolve_threads(threads)
+    if n == 1 or len(idx) < 20_000:
+        return [idx]
+    c = comp[idx]
+    cum = np.cumsum(np.bincount(c))
+    cuts = np.searchsorted(cum, cum[-1] * np.arange(1, n) / n)
+    group = np.searchsorted(cuts, c, side="left")
+    return [part for part in (idx[group == g] for g in range(n)) if len(part)]
 
 
 def _relax(inner: sp.csr_matrix, rhs: np.ndarray, degree: np.ndarray, x: np.ndarray, steps: int) -> np.ndarray:
