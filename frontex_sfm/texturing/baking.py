@@ -567,7 +567,10 @@ class _Baker:
     def _prepare_photo(self, v: int) -> None:
         if v not in self._edges:  # each photo is prepared by one thread (its rank-0 job)
             self._edges[v] = edge_distance(self.views[v], self.depth_maps[v], self.min_angle_cos).ravel()
-            self._near[v] = self.depth_maps[v].near.ravel()
+            # The per-texel test allows for the surface's own slope (DepthMap.reach) where the
+            # depth map has it.
+            dm = self.depth_maps[v]
+            self._near[v] = (dm.reach if dm.reach is not None else dm.near).ravel()
 
     def test_best(self, v: int) -> list[tuple[np.ndarray, np.ndarray]]:
         """Rank 0: the texels whose face's best photo is v, per page: (seen, clean) (n,) bool."""
