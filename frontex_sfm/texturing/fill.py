@@ -23,6 +23,8 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 from scipy.sparse.linalg import splu
 
+from .parallel import resolve_threads, thread_map
+
 THIN = 3  # texels: holes no deeper than this are relaxed, not solved
 JACOBI_STEPS = 24  # sweeps for thin holes (error x ~0.7 per sweep at depth 3: 1e-4 after 24)
 COARSE = 4  # thick holes: the membrane solved on cells of COARSE x COARSE texels first
@@ -43,7 +45,8 @@ def _neighbours(hole_lin: np.ndarray, chart_map: np.ndarray, width: int) -> np.n
     return out
 
 
-def fill_holes(page: np.ndarray, chart_map: np.ndarray, holes: np.ndarray, mode: str = "smooth") -> np.ndarray:
+def fill_holes(page: np.ndarray, chart_map: np.ndarray, holes: np.ndarray, mode: str = "smooth",
+               threads: int | None = 1) -> np.ndarray:
     """Fill the hole texels of every chart from the chart's painted texels (in place).
 
     Args:
@@ -52,6 +55,7 @@ def fill_holes(page: np.ndarray, chart_map: np.ndarray, holes: np.ndarray, mode:
             not holes count as painted.
         holes: (M,) linear indices (y * W + x) of the texels to fill, ascending.
         mode: "smooth" (membrane) or "flat" (mean of the painted texels around each hole).
+        threads: for the sweeps (the result is the same for every count).
 
     Returns:
         (M,) bool: the holes that had no painted texel of their chart around them (not filled).
@@ -97,12 +101,29 @@ def fill_holes(page: np.ndarray, chart_map: np.ndarray, holes: np.ndarray, mode:
         thick_idx = np.flatnonzero(solve & thick)
         if len(thick_idx):
             values[thick_idx] = _two_grid(thick_idx, holes, width, comp, nb, boundary, flat)
-        idx = np.flatnonzero(solve)
-        values[idx] = _relax(graph[idx][:, idx], rhs[idx], degree[idx], values[idx],
-                             JACOBI_STEPS if len(thick_idx) == 0 else FINE_STEPS)
+        steps = JACOBI_STEPS if len(thick_idx) == 0 else FINE_STEPS
+        # Holes of different components never meet: the sweeps run on groups of whole components
+        # on the threads, each texel's sums the same as in one system.
+        parts = _component_groups(np.flatnonzero(solve), comp, threads)
+        for idx, x in zip(parts, thread_map(lambda idx: _relax(graph[idx][:, idx], rhs[idx], degree[idx], values[idx],
+                                                                steps), parts, threads)):
+            values[idx] = x
     keep = np.flatnonzero(solve)
     flat[holes[keep]] = np.clip(np.rint(values[keep]), 0, 255).astype(np.uint8)
     return ~solve
+
+
+def _component_groups(idx: np.ndarray, comp: np.ndarray, threads: int | None) -> list[np.ndarray]:
+    """``idx`` (ascending) cut into ``threads`` groups of whole components ``comp[idx]`` of about
+    equal size (one group when small), each ascending."""
+    n = resolve_threads(threads)
+    if n == 1 or len(idx) < 20_000:
+        return [idx]
+    c = comp[idx]
+    cum = np.cumsum(np.bincount(c))
+    cuts = np.searchsorted(cum, cum[-1] * np.arange(1, n) / n)
+    group = np.searchsorted(cuts, c, side="left")
+    return [part for part in (idx[group == g] for g in range(n)) if len(part)]
 
 
 def _relax(inner: sp.csr_matrix, rhs: np.ndarray, degree: np.ndarray, x: np.ndarray, steps: int) -> np.ndarray:
@@ -175,13 +196,22 @@ def _two_grid(idx: np.ndarray, holes: np.ndarray, width: int, comp: np.ndarray, 
     return np.where(wsum[:, None] > 0, acc / np.maximum(wsum, 1e-300)[:, None], value[cell[:len(lin)]])
 
 
-def fill_outward(page: np.ndarray, known: np.ndarray) -> np.ndarray:
+def nearest_known(known: np.ndarray) -> np.ndarray:
+    """(H, W) int32 label of the known texel nearest each texel of ``known`` (H, W) bool: 1 + its
+    index among the known texels in raster order (OpenCV's distance transform, DIST_LABEL_PIXEL).
+    It depends on the mask only, so it can be computed while the colours are still being made."""
+    _, label = cv2.distanceTransformWithLabels((~known).astype(np.uint8), cv2.DIST_L2, 3,
+                                               labelType=cv2.DIST_LABEL_PIXEL)
+    return label
+
+
+def fill_outward(page: np.ndarray, known: np.ndarray, label: np.ndarray | None = None) -> np.ndarray:
     """Give every texel not ``known`` (H, W) bool the colour of the nearest known texel.
 
     The gutters around the charts (and everything beyond them) thus continue the charts' border
     colours outward, so bilinear filtering and mipmaps never read an empty texel. One call of
-    OpenCV's distance transform with labels (DIST_LABEL_PIXEL numbers the known texels in raster
-    order) for a whole page.
+    OpenCV's distance transform with labels (:func:`nearest_known`, or its result ``label``
+    computed beforehand) for a whole page.
 
     Args:
         page: (H, W, 3) uint8 colours (anything where not known).
@@ -190,9 +220,12 @@ def fill_outward(page: np.ndarray, known: np.ndarray) -> np.ndarray:
         return page
     if not known.any():
         return np.zeros_like(page)
-    _, label = cv2.distanceTransformWithLabels((~known).astype(np.uint8), cv2.DIST_L2, 3,
-                                               labelType=cv2.DIST_LABEL_PIXEL)
-    # Texels moved as 4-byte words (RGBA): one gather instead of three.
+    if label is None:
+        label = nearest_known(known)
+    # Texels moved as 4-byte words (RGBA): one gather instead of three; entry 0 of the table
+    # stands for label 0, which the transform never gives.
     words = cv2.cvtColor(page, cv2.COLOR_RGB2RGBA).view(np.uint32).reshape(-1)
-    out = np.take(words[known.reshape(-1)], label.reshape(-1) - 1).view(np.uint8)
+    table = np.zeros(int(np.count_nonzero(known)) + 1, dtype=np.uint32)
+    table[1:] = words[known.reshape(-1)]
+    out = np.take(table, label.reshape(-1)).view(np.uint8)
     return cv2.cvtColor(out.reshape(page.shape[0], page.shape[1], 4), cv2.COLOR_RGBA2RGB)
