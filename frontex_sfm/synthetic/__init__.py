@@ -10,9 +10,19 @@ Used by the tests, the benchmarks and ``frontex demo``. Modules:
   projective-baseline renders.
 * :mod:`.metrics` - PSNR, SSIM, sharpness.
 * :mod:`.workspace` - write a scene as a COLMAP workspace.
+* :mod:`.perturb` - mesh and pose errors of a real reconstruction, and their ground truth.
 """
 
 from .metrics import psnr, sharpness, ssim
+from .perturb import (
+    carried_truth,
+    displace_along_normals,
+    perturb_views,
+    pixel_footprint,
+    reprojection_shift,
+    seam_misregistration,
+    subdivide_scene,
+)
 from .render import (
     DEFAULT_BACKGROUND,
     MeshCaster,
@@ -47,9 +57,9 @@ from .workspace import undistort_photo, write_colmap_workspace, write_scene_mesh
 __all__ = [
     "DEFAULT_BACKGROUND", "FaceFrames", "FacadeTexture", "MeshCaster", "Photometric", "RayHits",
     "SolidTexture", "SyntheticScene", "TextureField", "bake_atlas", "benchmark_scene", "bilinear",
-    "building_scene", "camera_rays", "cast_pixels", "curved_scene", "demo_scene", "empty_pixel_hits",
+    "building_scene", "camera_rays", "carried_truth", "displace_along_normals", "cast_pixels", "curved_scene", "demo_scene", "empty_pixel_hits",
     "look_at", "occlusion_scene", "relief_scene",
-    "pixel_samples", "psnr", "render_photo", "render_photos", "render_projective", "render_textured",
+    "perturb_views", "pixel_footprint", "pixel_samples", "psnr", "reprojection_shift", "seam_misregistration", "subdivide_scene", "render_photo", "render_photos", "render_projective", "render_textured",
     "render_truth", "rescaled_view", "sharpness", "ssim", "telephoto_scene", "undistort_photo",
     "write_colmap_workspace",
     "write_scene_mesh",
