@@ -166,7 +166,9 @@ class TextureOptions(_Options):
     outlier_threshold: PositiveFloat = Field(
         40.0, description="outliers: colour distance from the photos' median, levels 0-255")
     outlier_min_fraction: float = Field(
-        0.1, gt=0.0, le=1.0, description="outliers: share of a face's samples a photo must be off at")
+        0.3, gt=0.0, le=1.0, description="outliers: share of a face's samples a photo must be off at "
+                                         "(a transient covers most of them; a mesh a few pixels off the "
+                                         "surface only the texture edges)")
     score: Literal["area", "area_angle", "area_angle_border"] = Field(
         "area_angle_border", description="view score per face and photo; see view_selection.py")
     min_angle_cos: float = Field(0.1, ge=0.0, le=1.0,

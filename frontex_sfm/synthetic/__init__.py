@@ -57,9 +57,10 @@ from .workspace import undistort_photo, write_colmap_workspace, write_scene_mesh
 __all__ = [
     "DEFAULT_BACKGROUND", "FaceFrames", "FacadeTexture", "MeshCaster", "Photometric", "RayHits",
     "SolidTexture", "SyntheticScene", "TextureField", "bake_atlas", "benchmark_scene", "bilinear",
-    "building_scene", "camera_rays", "carried_truth", "displace_along_normals", "cast_pixels", "curved_scene", "demo_scene", "empty_pixel_hits",
-    "look_at", "occlusion_scene", "relief_scene",
-    "perturb_views", "pixel_footprint", "pixel_samples", "psnr", "reprojection_shift", "seam_misregistration", "subdivide_scene", "render_photo", "render_photos", "render_projective", "render_textured",
+    "building_scene", "camera_rays", "carried_truth", "cast_pixels", "curved_scene", "demo_scene",
+    "displace_along_normals", "empty_pixel_hits", "look_at", "occlusion_scene", "relief_scene",
+    "perturb_views", "pixel_footprint", "pixel_samples", "psnr", "reprojection_shift", "seam_misregistration",
+    "subdivide_scene", "render_photo", "render_photos", "render_projective", "render_textured",
     "render_truth", "rescaled_view", "sharpness", "ssim", "telephoto_scene", "undistort_photo",
     "write_colmap_workspace",
     "write_scene_mesh",

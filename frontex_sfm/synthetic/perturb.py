@@ -43,9 +43,11 @@ def subdivide_scene(scene: "SyntheticScene", levels: int) -> "SyntheticScene":
     parent = np.arange(len(f))
     for _ in range(levels):
         v, f, index = trimesh.remesh.subdivide(v, f, return_index=True)
+        # index: old face -> its 4 new faces
+        old = np.fromiter(index.keys(), dtype=np.int64, count=len(index))
+        new = np.asarray(list(index.values()), dtype=np.int64).reshape(len(index), -1)
         new_parent = np.empty(len(f), dtype=np.int64)
-        for old, new in index.items():
-            new_parent[new] = parent[old]
+        new_parent[new] = parent[old][:, None]
         parent = new_parent
     texture = scene.texture
     groups = {k: np.flatnonzero(np.isin(parent, g)) for k, g in scene.groups.items()}

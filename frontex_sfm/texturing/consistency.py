@@ -9,6 +9,14 @@ median. The median of three or more photos belongs to the majority, so a colour 
 photo sees is the one that is off. A candidate photo is rejected for a face when it is off at
 at least ``min_fraction`` of the face's tested samples; the face then takes its next photo.
 A face's last remaining candidate is never rejected.
+
+``min_fraction`` tells a transient from mesh error: a passer-by covers most of the samples of
+the faces behind it in one photo, while a mesh a few photo pixels off the true surface (as
+Poisson and Delaunay meshes are) makes every photo show texture edges a few pixels away, so a
+photo is off only at the samples on such edges, a small share. At 0.3 the outlier step leaves
+those faces alone (tests/test_mesh_error.py: 0-1 faces switched per case against 4-15 at 0.1,
+each a patch cut out of its neighbours' photo by broken seams) and still rejects the van of
+tests/test_seams.py.
 """
 
 from __future__ import annotations
@@ -20,7 +28,7 @@ from .view_selection import ViewCandidates
 
 
 def photo_outliers(colours: FaceColours, levelled: np.ndarray, candidates: ViewCandidates, *,
-                   threshold: float = 40.0, min_fraction: float = 0.1, min_photos: int = 3) -> np.ndarray:
+                   threshold: float = 40.0, min_fraction: float = 0.3, min_photos: int = 3) -> np.ndarray:
     """(F, K) bool: candidate k of face f is a photometric outlier (module docstring).
 
     Args:
