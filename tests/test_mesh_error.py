@@ -24,17 +24,22 @@ Measured here (subdivided building, 1664 faces, 10 photos of 640 x 480; displace
 1.4-1.5 px, 90 % under 3.3 px; pose noise 0.04-0.39 px per photo), seam metres broken by > 2 px
 (of all seam metres inside surfaces) and faces the outlier step switched:
 
-=============================================  ===============  ===============  ===============
-case (seed of displacement and pose noise)     1                2                3
-=============================================  ===============  ===============  ===============
-each face its best photo, no outlier step      28.0 of 105.5    44.0 of 92.7     16.7 of 115.8
-defaults before (outlier_min_fraction 0.1)     18.0 of 57.7, 4  36.9 of 67.8, 15 16.0 of 55.9, 10
-defaults (outlier_min_fraction 0.3)            10.6 of 49.2, 0  21.6 of 49.5, 1  11.2 of 44.8, 0
-=============================================  ===============  ===============  ===============
+==============================================  ===============  ===============  ===============
+case (seed of displacement and pose noise)      1                2                3
+==============================================  ===============  ===============  ===============
+each face its best photo, no outlier step       28.0 of 105.5    44.0 of 92.7     16.7 of 115.8
+defaults before (0.1, seam_colour_scale 10)     18.0 of 57.7, 4  36.9 of 67.8, 15 16.0 of 55.9, 10
+outlier_min_fraction 0.3, seam_colour_scale 10  10.6 of 49.2, 0  21.6 of 49.5, 1  11.2 of 44.8, 0
+defaults (0.3, seam_colour_scale 5)             9.5 of 46.0, 0   18.9 of 46.8, 1  8.1 of 41.6, 0
+==============================================  ===============  ===============  ===============
 
-PSNR / SSIM, seed 1, four new viewpoints: unperturbed defaults 25.43 dB / 0.890; perturbed,
-defaults 21.11 / 0.760 against the object (carried truth 21.12 / 0.746), ``--view-selection
-best`` 21.07 / 0.758 (21.16 / 0.747); the earlier defaults 21.03 / 0.758 (21.08 / 0.745).
+(``seam_colour_scale`` 5: a seam between photos whose colours differ there costs more sooner, so
+seams go where the photos agree; seam_cost 4 or 8 instead did not help: 43.1 and 46.3 m in all.)
+
+PSNR / SSIM, seed 1, four new viewpoints: unperturbed defaults 25.42 dB / 0.890 (25.43 / 0.890
+with the earlier defaults); perturbed, defaults 21.10 / 0.759 against the object (carried truth
+21.11 / 0.746), ``--view-selection best`` 21.07 / 0.758 (21.16 / 0.747); the earlier defaults
+21.03 / 0.758 (21.08 / 0.745).
 """
 
 from __future__ import annotations
@@ -155,9 +160,9 @@ def test_the_perturbation_is_a_few_pixels(mesh_error):
 
 
 def test_seams_stay_where_photos_agree(mesh_error):
-    """Over the three cases, the defaults break at most 70 % of the seam length that painting
+    """Over the three cases, the defaults break at most 60 % of the seam length that painting
     every face from its best-scoring photo breaks (no seam term, no outlier step: a fixed
-    reference; the earlier defaults broke 80 % of it, the defaults now 49 %), and the outlier
+    reference; the earlier defaults broke 80 % of it, the defaults now 41 %), and the outlier
     step, with no transient in any photo, switches at most one face in a thousand (earlier:
     29 of 4992, now 1)."""
     case = mesh_error
@@ -173,7 +178,7 @@ def test_seams_stay_where_photos_agree(mesh_error):
               f"its best photo {b_plain:.1f} of {t_plain:.1f} m; outlier step switched {n_out} face(s)")
         sums += (b_ours, b_plain)
         switched += n_out
-    assert sums[0] <= 0.7 * sums[1]
+    assert sums[0] <= 0.6 * sums[1]
     assert switched <= 0.001 * len(case["scene"].faces) * len(SEEDS)
 
 

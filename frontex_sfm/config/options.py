@@ -151,7 +151,8 @@ class TextureOptions(_Options):
     seam_cost: float = Field(
         2.0, ge=0.0, description="graphcut: view score (photo pixels^2) a seam costs per photo pixel of its length")
     seam_colour_scale: PositiveFloat = Field(
-        10.0, description="graphcut: colour step across a seam (levels 0-255) that doubles its cost")
+        5.0, description="graphcut: colour step across a seam (levels 0-255) that doubles its cost, so "
+                         "seams go where the photos agree")
     levelling: Literal["off", "gain_offset", "curve"] = Field(
         "curve", description="colour levelling between photos before baking: a gain and offset, or a "
                              "smooth tone curve, per photo and channel (levelling.py)")
