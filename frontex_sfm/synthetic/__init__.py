@@ -10,6 +10,7 @@ Used by the tests, the benchmarks and ``frontex demo``. Modules:
   projective-baseline renders.
 * :mod:`.metrics` - PSNR, SSIM, sharpness.
 * :mod:`.workspace` - write a scene as a COLMAP workspace.
+* :mod:`.perturb` - mesh and pose errors of a real reconstruction, and their ground truth.
 """
 
 from __future__ import annotations
@@ -20,6 +21,8 @@ import importlib
 # and must not pay for .scenes (trimesh, scipy.spatial/optimize: ~0.3 s) on every run.
 _NAMES = {
     "metrics": ("psnr", "sharpness", "ssim"),
+    "perturb": ("carried_truth", "displace_along_normals", "perturb_views", "pixel_footprint",
+                "reprojection_shift", "seam_misregistration", "subdivide_scene"),
     "render": ("DEFAULT_BACKGROUND", "MeshCaster", "Photometric", "RayHits", "bilinear", "camera_rays",
                "cast_pixels", "empty_pixel_hits", "pixel_samples", "rescaled_view", "render_photo",
                "render_photos", "render_projective", "render_textured", "render_truth"),
@@ -49,9 +52,10 @@ def __dir__() -> list[str]:
 __all__ = [
     "DEFAULT_BACKGROUND", "FaceFrames", "FacadeTexture", "MeshCaster", "Photometric", "RayHits",
     "SolidTexture", "SyntheticScene", "TextureField", "bake_atlas", "benchmark_scene", "bilinear",
-    "building_scene", "camera_rays", "cast_pixels", "curved_scene", "demo_scene", "empty_pixel_hits",
-    "look_at", "occlusion_scene", "relief_scene",
-    "pixel_samples", "psnr", "render_photo", "render_photos", "render_projective", "render_textured",
+    "building_scene", "camera_rays", "carried_truth", "cast_pixels", "curved_scene", "demo_scene",
+    "displace_along_normals", "empty_pixel_hits", "look_at", "occlusion_scene", "relief_scene",
+    "perturb_views", "pixel_footprint", "pixel_samples", "psnr", "reprojection_shift", "seam_misregistration",
+    "subdivide_scene", "render_photo", "render_photos", "render_projective", "render_textured",
     "render_truth", "rescaled_view", "sharpness", "ssim", "telephoto_scene", "undistort_photo",
     "write_colmap_workspace",
     "write_scene_mesh",
