@@ -23,7 +23,6 @@ import argparse
 import hashlib
 import os
 import pickle
-import resource
 import sys
 import tempfile
 import time
@@ -33,17 +32,12 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-
-def _cpu() -> float:
-    r = resource.getrusage(resource.RUSAGE_SELF)
-    return r.ru_utime + r.ru_stime
+from bench_common import checked_mesh, cpu_seconds as _cpu  # noqa: E402
 
 
 def prepare(ws: Path, state_dir: Path, threads: int | None):
     """Everything texture() computes before the atlas, cached."""
     from frontex_sfm.config.options import TextureOptions
-    from frontex_sfm.mesh.clean import check_mesh
-    from frontex_sfm.pipeline import load_scene
     from frontex_sfm.texturing.seams import seam_steps
     from frontex_sfm.texturing.view_selection import select_views
     from frontex_sfm.texturing.visibility import render_depth_maps
@@ -52,13 +46,8 @@ def prepare(ws: Path, state_dir: Path, threads: int | None):
     if path.is_file():
         with open(path, "rb") as fh:
             return pickle.load(fh)
-    scene = load_scene(mesh=ws / "meshed-poisson.ply", colmap=ws / "sparse" / "0", images=ws / "images")
+    scene, vertices, faces, areas, normals = checked_mesh(ws)
     options = TextureOptions()
-    vertices = np.asarray(scene.vertices, dtype=np.float64)
-    check = check_mesh(vertices, scene.faces, "mesh")
-    kept = np.flatnonzero(check.keep)
-    faces = np.asarray(scene.faces, dtype=np.int64)[kept]
-    areas, normals = check.areas[kept], check.normals[kept]
     views = scene.views
     depth_maps = render_depth_maps(vertices, faces, views, options.visibility_resolution, threads=threads)
     candidates = select_views(views, depth_maps, vertices, faces, normals, areas, score=options.score,

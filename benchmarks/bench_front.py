@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import resource
 import sys
 import tempfile
 import time
@@ -27,17 +26,14 @@ import numpy as np  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
+from bench_common import checked_mesh, cpu_seconds  # noqa: E402
+
 BUDGETS = {  # scene: (visibility, view selection, seams) wall seconds
     "relief": (0.3, 0.3, 0.6),
     "object": (0.3, 0.15, 0.3),
     "building": (0.2, 0.2, 0.2),  # the three together under 0.2 s
     "million": (None, None, None),
 }
-
-
-def cpu_seconds() -> float:
-    u = resource.getrusage(resource.RUSAGE_SELF)
-    return u.ru_utime + u.ru_stime
 
 
 class Clock:
@@ -57,19 +53,12 @@ class Clock:
 
 def run(ws: Path, threads: int | None) -> tuple[Clock, dict]:
     from frontex_sfm.config.options import TextureOptions
-    from frontex_sfm.mesh.clean import check_mesh
-    from frontex_sfm.pipeline import load_scene
     from frontex_sfm.texturing import seams as seams_mod
     from frontex_sfm.texturing.view_selection import select_views
     from frontex_sfm.texturing.visibility import DepthRenderer, buffer_shape, render_depth_maps
 
-    scene = load_scene(mesh=ws / "meshed-poisson.ply", colmap=ws / "sparse" / "0", images=ws / "images")
+    scene, vertices, faces, areas, normals = checked_mesh(ws)
     options = TextureOptions(threads=threads)
-    vertices = np.asarray(scene.vertices, dtype=np.float64)
-    check = check_mesh(vertices, scene.faces, "mesh")
-    kept = np.flatnonzero(check.keep)
-    faces = np.asarray(scene.faces, dtype=np.int64)[kept]
-    areas, normals = check.areas[kept], check.normals[kept]
     views = scene.views
     clock = Clock()
     with clock.stage("visibility"):
