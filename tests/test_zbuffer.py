@@ -69,8 +69,10 @@ def test_no_gaps_along_shared_edges():
     assert np.allclose(got[129:384, 129:384], 4.0)
 
 
-def test_depth_maps_are_the_same_on_any_number_of_threads():
-    s = syn.curved_scene(n_faces=8000, n_views=5)
+@pytest.mark.parametrize("n_faces", [1000, 8000])  # rasterised, ray cast (in 300 x 225 maps)
+def test_depth_maps_are_the_same_on_any_number_of_threads(n_faces):
+    s = syn.curved_scene(n_faces=n_faces, n_views=5)
+    assert DepthRenderer(s.vertices, s.faces).rasterises(s.views[0], 300) == (n_faces == 1000)
     one = render_depth_maps(s.vertices, s.faces, s.views, 300, threads=1)
     for n in (2, 3):
         other = render_depth_maps(s.vertices, s.faces, s.views, 300, threads=n)
@@ -79,10 +81,10 @@ def test_depth_maps_are_the_same_on_any_number_of_threads():
 
 
 def test_dense_meshes_and_distorted_cameras_are_ray_cast():
-    s = syn.curved_scene(n_faces=20000, n_views=2, width=400, height=300)
+    s = syn.curved_scene(n_faces=5000, n_views=2, width=400, height=300)
     renderer = DepthRenderer(s.vertices, s.faces)
-    assert renderer.rasterises(s.views[0], 400)  # 20k faces, 120k pixels
-    assert not renderer.rasterises(s.views[0], 100)  # 20k faces, 7.5k pixels
+    assert renderer.rasterises(s.views[0], 400)  # 5k faces, 120k pixels
+    assert not renderer.rasterises(s.views[0], 200)  # 5k faces, 30k pixels
     distorted = syn.curved_scene(n_faces=2000, n_views=2, width=400, height=300, camera_model="OPENCV")
     assert not DepthRenderer(distorted.vertices, distorted.faces).rasterises(distorted.views[0], 400)
 

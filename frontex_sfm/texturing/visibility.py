@@ -2,13 +2,12 @@
 
 For every photo a depth map is made at a reduced resolution, through the full COLMAP camera
 model: the depth of the first face along the ray through every buffer pixel centre. For pinhole
-cameras (SIMPLE_PINHOLE, PINHOLE) the mesh is rasterised (zbuffer.py: the same depths, many
-times cheaper on meshes of large faces, and numpy work that runs on several threads) unless it
-has more than 0.4 faces per depth-map pixel; for those and for cameras with lens
-distortion the rays are cast with Embree (embreex). A 3D point is seen
-by the photo when it projects inside the image, lies in front of the camera, and nothing in the
-depth map's 3x3 neighbourhood of its pixel is nearer than ``(1 - depth_tolerance)`` times its
-depth. The 3x3 minimum keeps points just behind an occluder's silhouette from counting as seen
+cameras (SIMPLE_PINHOLE, PINHOLE) the mesh is rasterised (zbuffer.py: the same depths, about
+half the cost on meshes of large faces) unless it has more than RASTER_FACES_PER_PIXEL (0.06)
+faces per depth-map pixel; for those and for cameras with lens distortion the rays are cast with
+Embree (embreex). A 3D point is seen by the photo when it projects inside the image, lies in
+front of the camera, and nothing in the depth map's 3x3 neighbourhood of its pixel is nearer
+than ``(1 - depth_tolerance)`` times its depth. The 3x3 minimum keeps points just behind an occluder's silhouette from counting as seen
 (their photo pixels mix in the occluder). Baking's per-texel test (and the report's marks) also
 allow for the surface's own slope (``DepthMap.reach``): a surface seen obliquely changes its
 depth from pixel to pixel by ``delta tan(theta)`` of its depth (``delta`` the buffer pixel's
@@ -207,19 +206,26 @@ def _depth_map(depth: np.ndarray, scale: np.ndarray, view: View) -> DepthMap:
     return DepthMap(depth=depth, near=near, scale=scale, reach=reach)
 
 
-RASTER_FACES_PER_PIXEL = 0.4  # rasterise while the mesh has at most this many faces per depth-map pixel
+#: Rasterise while the mesh has at most this many faces per depth-map pixel (DepthRenderer).
+RASTER_FACES_PER_PIXEL = 0.06
 
 
 class DepthRenderer:
     """Depth maps of the photos of one mesh (module docstring): rasterised for pinhole cameras
     while the mesh has at most RASTER_FACES_PER_PIXEL faces per depth-map pixel, else ray cast
-    with Embree (built on first use). Measured per map: rasterising costs about 0.5 us per face
-    (and its numpy work can run on several threads), a ray cast about 0.2 us per pixel plus
-    1.3 us per face once for the tree (embreex 4.4 releases the GIL while it casts: measured, a
-    Python thread runs at full speed beside a 5 s cast, so maps are cast on several threads); the
-    threshold is where the CPU seconds break even (a 400k-face mesh in 700k-pixel maps: 0.25 s
-    rasterised, 0.15 s ray cast; 112k faces in 790k pixels: 0.08 s against 0.18 s). The two give the same depths to float32
-    rounding (test_zbuffer.py); which one a photo gets depends only on the mesh and the buffer size.
+    with Embree (built on first use).
+
+    Measured per 1024 x 768 map (CPU ms on one thread, both paths including the 3x3 minimum and
+    slope, ~9-15 ms; load 1-2, benchmarks/bench_front.py workspaces): the z-buffer costs about
+    38 ms plus 0.5-0.7 us per face (building 26 faces 35-38, subdivided to 6.7k 56, 27k 67, 106k
+    111; object 112k faces 95), the ray cast 60-85 ms nearly whatever the mesh (about 30 ns per
+    ray that misses, 85-170 ns per ray that hits; 1.3 us per face once for the tree): building
+    61-77, object 75, relief (400k faces, 700k pixels) 99 against 211 rasterised. They break
+    even near 0.07 faces per pixel (CPU); on two threads the cast scales better (embreex releases
+    the GIL in its C loop, the z-buffer is many numpy calls: object 24 maps 1.81 -> 1.04 s wall
+    cast, 2.27 -> 1.40 s rasterised), hence 0.06. The two give the same depths to float32
+    rounding (test_zbuffer.py); which one a photo gets depends only on the mesh and the buffer
+    size, never on threads or load.
 
     Args:
         vertices: (V, 3) float64, scene frame; faces: (F, 3) int, every face occludes.
