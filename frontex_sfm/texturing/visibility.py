@@ -180,22 +180,24 @@ def surface_slope(depth: np.ndarray, pixel_angle: float) -> np.ndarray:
     surface), their norm, at most ``MAX_SLOPE_TAN * pixel_angle`` times the depth; 0 where no
     surface is hit. ``pixel_angle``: radians per buffer pixel."""
     d = depth.astype(np.float32, copy=False)
+    finite = np.isfinite(d)
+    g2 = np.zeros(d.shape, dtype=np.float32)
+    g = np.empty(d.shape, dtype=np.float32)
     with np.errstate(invalid="ignore"):
-        g2 = np.zeros(d.shape, dtype=np.float32)
-        for axis in (0, 1):
-            step = np.abs(np.diff(d, axis=axis))  # inf next to background, nan between two
-            step[~np.isfinite(step)] = np.inf
-            pad = [(0, 0), (0, 0)]
-            pad[axis] = (1, 0)
-            before = np.pad(step, pad, constant_values=np.inf)
-            pad[axis] = (0, 1)
-            after = np.pad(step, pad, constant_values=np.inf)
-            g = np.minimum(before, after)
-            g[~np.isfinite(g)] = 0.0
-            g2 += g * g
-        slope = np.sqrt(g2)
-        np.minimum(slope, np.float32(MAX_SLOPE_TAN * pixel_angle) * d, out=slope, where=np.isfinite(d))
-    slope[~np.isfinite(d)] = 0.0
+        for dd, gg in ((d, g), (d.T, g.T)):  # along rows, then along columns (transposed views)
+            if len(dd) < 2:
+                continue  # no neighbour along this axis: no slope
+            # One-sided steps: inf next to background, nan between two (fmin skips a nan); the
+            # border pixels have one side only. In place, without padded copies.
+            step = np.abs(np.diff(dd, axis=0))
+            np.fmin(step[:-1], step[1:], out=gg[1:-1])
+            gg[0], gg[-1] = step[0], step[-1]
+            np.copyto(g, 0.0, where=~np.isfinite(g))
+            g *= g
+            g2 += g
+        slope = np.sqrt(g2, out=g2)
+        np.minimum(slope, np.float32(MAX_SLOPE_TAN * pixel_angle) * d, out=slope, where=finite)
+    np.copyto(slope, 0.0, where=~finite)
     return slope
 
 
