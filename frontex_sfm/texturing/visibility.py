@@ -218,7 +218,7 @@ class DepthRenderer:
     with Embree (built on first use).
 
     Measured per 1024 x 768 map (CPU ms on one thread, both paths including the 3x3 minimum and
-    slope, ~9-15 ms; load 1-2, benchmarks/bench_front.py workspaces): the z-buffer costs about
+    slope, then 9-15 ms, since 5-6 ms for both alike; load 1-2, bench_front.py workspaces): the z-buffer costs about
     38 ms plus 0.5-0.7 us per face (building 26 faces 35-38, subdivided to 6.7k 56, 27k 67, 106k
     111; object 112k faces 95), the ray cast 60-85 ms nearly whatever the mesh (about 30 ns per
     ray that misses, 85-170 ns per ray that hits; 1.3 us per face once for the tree): building

@@ -1,5 +1,6 @@
 """Depth maps of pinhole cameras by z-buffer rasterization (vectorised numpy), the same values
-a ray cast through every buffer pixel centre gives, at a fraction of its cost on dense meshes.
+a ray cast through every buffer pixel centre gives, cheaper than the cast on meshes of few faces
+per buffer pixel (the measured break-even: visibility.DepthRenderer).
 
 Buffer pixel (i, j) looks along the ray through the photo pixel centre ((j + 0.5) s_u, (i + 0.5)
 s_v) (COLMAP convention, ``s`` full-resolution pixels per buffer pixel); its depth is the
