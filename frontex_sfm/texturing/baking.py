@@ -857,7 +857,7 @@ def bake(vertices: np.ndarray, faces: np.ndarray, atlas: Atlas, candidates: View
         result.texels_unseen += int((~painted[p]).sum())
         # Texels seen only at silhouettes are filled, but not missing from the photos.
         no_photo = ~painted[p] & (baker.view_of[p] < 0)
-        texels_of_face += np.bincount(page.face, minlength=len(faces))
+        texels_of_face += np.bincount(page.faces, page.counts, minlength=len(faces))  # texels grouped by face
         unseen_of_face += np.bincount(page.face[no_photo], minlength=len(faces))
         result.pages.append(_finish_page(page, baker.images[p], painted[p], no_photo, atlas.chart_of_face,
                                          lone_colour, unseen_fill, unseen_colour, lap, threads))
@@ -929,7 +929,7 @@ def _finish_page(page: _Page, image: np.ndarray, painted: np.ndarray, no_photo: 
     if len(holes):
         holes = holes[np.argsort(page.lin[holes], kind="stable")]  # fill_holes wants them ascending
         chart_map = np.full(width * height, -1, dtype=np.int32)
-        chart_map[page.lin] = chart_of_face[page.face]
+        chart_map[page.lin] = np.repeat(chart_of_face[page.faces], page.counts)  # = chart_of_face[page.face]
         unanchored = fill_holes(image, chart_map, page.lin[holes], "flat" if unseen_fill == "flat" else "smooth",
                                 threads)
         del chart_map

@@ -75,8 +75,7 @@ def fill_holes(page: np.ndarray, chart_map: np.ndarray, holes: np.ndarray, mode:
     for d in range(4):
         rhs[boundary[d]] += flat[nb[d, boundary[d]]]
     n_boundary = boundary.sum(axis=0)
-    rows = np.broadcast_to(np.arange(n), (4, n))[inner]
-    graph = sp.coo_matrix((np.ones(len(rows)), (rows, j[inner])), shape=(n, n)).tocsr()
+    graph = _hole_graph(j, inner)
     n_comp, comp = connected_components(graph, directed=False)
     anchored = np.bincount(comp, n_boundary, n_comp) > 0
     solve = anchored[comp]
@@ -111,6 +110,21 @@ def fill_holes(page: np.ndarray, chart_map: np.ndarray, holes: np.ndarray, mode:
     keep = np.flatnonzero(solve)
     flat[holes[keep]] = np.clip(np.rint(values[keep]), 0, 255).astype(np.uint8)
     return ~solve
+
+
+def _hole_graph(j: np.ndarray, inner: np.ndarray) -> sp.csr_matrix:
+    """(n, n) hole-to-hole adjacency (ones) from the (4, n) neighbour hole indices ``j`` where
+    ``inner``, built as CSR directly: the holes are in raster order, so a texel's neighbours up,
+    left, right, down (rows 2, 0, 1, 3 of ``j``) come in ascending order, the sorted indices a
+    COO-to-CSR conversion would give (and the same order of the sums in the sweeps)."""
+    order = (2, 0, 1, 3)
+    jt = j[order, :].T  # (n, 4)
+    ok = inner[order, :].T
+    indptr = np.zeros(len(jt) + 1, dtype=np.int32)
+    np.cumsum(ok.sum(axis=1), out=indptr[1:])
+    indices = jt[ok].astype(np.int32)
+    n = len(jt)
+    return sp.csr_matrix((np.ones(len(indices)), indices, indptr), shape=(n, n))
 
 
 def _component_groups(idx: np.ndarray, comp: np.ndarray, threads: int | None) -> list[np.ndarray]:
