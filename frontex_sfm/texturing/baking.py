@@ -831,7 +831,8 @@ def bake(vertices: np.ndarray, faces: np.ndarray, atlas: Atlas, candidates: View
     # Thread seconds (summed over the photos, not wall): the floor of the painting part.
     seconds["(decode, summed)"] = sum(d for d, _ in baker.photo_seconds.values())
     seconds["(pyramid, summed)"] = sum(p for _, p in baker.photo_seconds.values())
-    painted = [(vo >= 0) & ~skipped[np.maximum(vo, 0)] for vo in baker.view_of]
+    painted = [(vo >= 0) & ~skipped[np.maximum(vo, 0)] if skipped.any() else vo >= 0
+               for vo in baker.view_of]
     if blend is not None:
         blend.solve()
         corner_offset = blend.face_corner_offsets()
