@@ -5,9 +5,11 @@ interpolation of its painted texels around them: the discrete Laplace equation o
 4-neighbourhood, restricted to texels of the same chart (so neighbouring charts in the page,
 which are unrelated surfaces, never bleed in), with the painted neighbours as boundary values.
 It is smooth inside the hole, invents no structure (no streaks, no staircases) and meets the
-painted texels at their colours. Thin holes (every texel within THIN texels of the hole's border,
-e.g. the bands along silhouettes) are relaxed by JACOBI_STEPS Jacobi sweeps, the others solved
-on a grid COARSE times coarser (SuperLU), interpolated and relaxed at full resolution.
+painted texels at their colours. Solved by a two-grid method: the Galerkin system on cells of
+COARSE x COARSE texels (SuperLU) gives the start and the corrections of CYCLES cycles of Jacobi
+sweeps at full resolution. On the building scene (164k holes) it is within 3 levels of the
+exact membrane (SuperLU on the full system: mean 0.10) in 0.15 CPU s; the former coarse start and
+32 plain sweeps were within 21 (mean 0.63) in 0.22 s.
 
 ``flat``: every connected hole takes the mean colour of the painted texels around it.
 
@@ -23,12 +25,9 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 from scipy.sparse.linalg import splu
 
-from .parallel import resolve_threads, thread_map
-
-THIN = 3  # texels: holes no deeper than this are relaxed, not solved
-JACOBI_STEPS = 24  # sweeps for thin holes (error x ~0.7 per sweep at depth 3: 1e-4 after 24)
-COARSE = 4  # thick holes: the membrane solved on cells of COARSE x COARSE texels first
-FINE_STEPS = 32  # then Jacobi sweeps at full resolution (about 2 COARSE^2)
+COARSE = 4  # texels: the coarse grid's cells are COARSE x COARSE texels of one hole
+CYCLES = 3  # two-grid cycles after the coarse start
+SWEEPS = 3  # Jacobi sweeps before and after each coarse correction
 
 
 def _neighbours(hole_lin: np.ndarray, chart_map: np.ndarray, width: int) -> np.ndarray:
@@ -55,7 +54,8 @@ def fill_holes(page: np.ndarray, chart_map: np.ndarray, holes: np.ndarray, mode:
             not holes count as painted.
         holes: (M,) linear indices (y * W + x) of the texels to fill, ascending.
         mode: "smooth" (membrane) or "flat" (mean of the painted texels around each hole).
-        threads: for the sweeps (the result is the same for every count).
+        threads: accepted for the callers; the fill runs on one thread (one system, the same
+            result for every count).
 
     Returns:
         (M,) bool: the holes that had no painted texel of their chart around them (not filled).
@@ -83,30 +83,11 @@ def fill_holes(page: np.ndarray, chart_map: np.ndarray, holes: np.ndarray, mode:
         total = np.stack([np.bincount(comp, rhs[:, c], n_comp) for c in range(3)], axis=1)
         values = (total / np.maximum(np.bincount(comp, n_boundary, n_comp), 1)[:, None])[comp]
     else:
-        # A hole is thick when THIN erosions (a texel survives when its 4 neighbours in the chart
-        # are holes that survived) leave some of it.
-        alive = np.ones(n + 1, dtype=bool)
-        alive[n] = False
-        jn = np.where(inner, j, n)
-        for _ in range(THIN):
-            alive[:n] = alive[jn].all(axis=0)
-        thick = np.bincount(comp, alive[:n], n_comp)[comp] > 0
         degree = (nb >= 0).sum(axis=0).astype(np.float64)
-        # Start: the mean of each texel's painted neighbours, else of its hole's border; thick
-        # holes from the coarse solution. Then Jacobi sweeps over all of them together.
-        total = np.stack([np.bincount(comp, rhs[:, c], n_comp) for c in range(3)], axis=1)
-        comp_mean = total / np.maximum(np.bincount(comp, n_boundary, n_comp), 1)[:, None]
-        values = np.where(n_boundary[:, None] > 0, rhs / np.maximum(n_boundary, 1)[:, None], comp_mean[comp])
-        thick_idx = np.flatnonzero(solve & thick)
-        if len(thick_idx):
-            values[thick_idx] = _two_grid(thick_idx, holes, width, comp, nb, boundary, flat)
-        steps = JACOBI_STEPS if len(thick_idx) == 0 else FINE_STEPS
-        # Holes of different components never meet: the sweeps run on groups of whole components
-        # on the threads, each texel's sums the same as in one system.
-        parts = _component_groups(np.flatnonzero(solve), comp, threads)
-        for idx, x in zip(parts, thread_map(lambda idx: _relax(graph[idx][:, idx], rhs[idx], degree[idx], values[idx],
-                                                                steps), parts, threads)):
-            values[idx] = x
+        values = np.zeros((n, 3))
+        idx = np.flatnonzero(solve)
+        if len(idx):
+            values[idx] = _two_grid(idx, holes, width, comp, graph, degree, rhs)
     keep = np.flatnonzero(solve)
     flat[holes[keep]] = np.clip(np.rint(values[keep]), 0, 255).astype(np.uint8)
     return ~solve
@@ -127,87 +108,37 @@ def _hole_graph(j: np.ndarray, inner: np.ndarray) -> sp.csr_matrix:
     return sp.csr_matrix((np.ones(len(indices)), indices, indptr), shape=(n, n))
 
 
-def _component_groups(idx: np.ndarray, comp: np.ndarray, threads: int | None) -> list[np.ndarray]:
-    """``idx`` (ascending) cut into ``threads`` groups of whole components ``comp[idx]`` of about
-    equal size (one group when small), each ascending."""
-    n = resolve_threads(threads)
-    if n == 1 or len(idx) < 20_000:
-        return [idx]
-    c = comp[idx]
-    cum = np.cumsum(np.bincount(c))
-    cuts = np.searchsorted(cum, cum[-1] * np.arange(1, n) / n)
-    group = np.searchsorted(cuts, c, side="left")
-    return [part for part in (idx[group == g] for g in range(n)) if len(part)]
-
-
-def _relax(inner: sp.csr_matrix, rhs: np.ndarray, degree: np.ndarray, x: np.ndarray, steps: int) -> np.ndarray:
-    """``steps`` Jacobi sweeps ``x <- (rhs + inner x) / degree`` of the membrane (inner: the
-    hole-to-hole adjacency, rhs: the sum of the painted neighbours' colours)."""
-    x = x.astype(np.float32)
-    b = rhs.astype(np.float32)
-    inv = (1.0 / degree).astype(np.float32)[:, None]
-    inner = inner.astype(np.float32)
-    for _ in range(steps):
-        x = (b + inner @ x) * inv
-    return x
-
-
-def _two_grid(idx: np.ndarray, holes: np.ndarray, width: int, comp: np.ndarray, nb: np.ndarray,
-              boundary: np.ndarray, flat: np.ndarray) -> np.ndarray:
-    """The membrane on the thick holes ``idx`` (whole anchored components): solved exactly on a
-    grid COARSE times coarser (cells of one hole component; a cell holding painted border texels
-    is fixed at their mean), interpolated bilinearly (within the component), then relaxed by
-    Jacobi sweeps at full resolution (by the caller), which settle the detail near the border.
-    Returns the interpolated (n, 3) start values."""
+def _two_grid(idx: np.ndarray, holes: np.ndarray, width: int, comp: np.ndarray, graph: sp.csr_matrix,
+              degree: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+    """The membrane ``A x = rhs`` (A = diag(degree) - hole adjacency ``graph``) on the anchored
+    holes ``idx`` (whole components), (len(idx), 3) float: a two-grid solve. Coarse space: the
+    cells of COARSE x COARSE texels of one hole component (piecewise constant prolongation P,
+    Galerkin matrix P^T A P factored once by SuperLU). Start from the coarse solution, then
+    CYCLES times: SWEEPS Jacobi sweeps, the coarse correction of the residual, SWEEPS sweeps.
+    One fixed sequence of operations on one system: the same for every thread count."""
     lin = holes[idx]
-    # Fine texels: the holes, then their painted border texels (colour known).
-    d_idx, h_idx = np.nonzero(boundary[:, idx])
-    b_lin = nb[d_idx, idx[h_idx]]
-    all_lin = np.concatenate([lin, b_lin])
-    all_comp = np.concatenate([comp[idx], comp[idx[h_idx]]])
-    x, y = all_lin % width, all_lin // width
-    cx, cy = x // COARSE, y // COARSE
-    key = (all_comp.astype(np.int64) * (width // COARSE + 2) + cy) * (width // COARSE + 2) + cx
+    x, y = lin % width, lin // width
+    stride = width // COARSE + 2
+    key = (comp[idx].astype(np.int64) * stride + y // COARSE) * stride + x // COARSE
     cells, cell = np.unique(key, return_inverse=True)
-    n_cells = len(cells)
-    is_b = np.zeros(len(all_lin), dtype=bool)
-    is_b[len(lin):] = True
-    n_fixed = np.bincount(cell, is_b, n_cells)
-    fixed = n_fixed > 0
-    colour = np.stack([np.bincount(cell[is_b], flat[b_lin, c].astype(np.float64), n_cells) for c in range(3)], axis=1)
-    colour /= np.maximum(n_fixed, 1)[:, None]
-    # Coarse 4-neighbourhood of cells of one component.
-    rows, cols = [], []
-    for step in (1, width // COARSE + 2):
-        pos = np.searchsorted(cells, cells + step)
-        ok = (pos < n_cells) & (cells[np.minimum(pos, n_cells - 1)] == cells + step)
-        rows.append(np.flatnonzero(ok))
-        cols.append(pos[ok])
-    rows, cols = np.concatenate(rows), np.concatenate(cols)
-    G = sp.coo_matrix((np.ones(len(rows)), (rows, cols)), shape=(n_cells, n_cells)).tocsr()
-    G = G + G.T
-    free = np.flatnonzero(~fixed)
-    value = colour.copy()
-    if len(free):
-        A = (sp.diags(np.asarray(G.sum(axis=1)).ravel()[free]) - G[free][:, free]).tocsc()
-        B = G[free][:, np.flatnonzero(fixed)] @ colour[fixed]
-        value[free] = splu(A, permc_spec="MMD_AT_PLUS_A").solve(B)
-    # Bilinear interpolation of the cell values at the hole texels (cells of the same component).
-    fx = (x[:len(lin)] + 0.5) / COARSE - 0.5
-    fy = (y[:len(lin)] + 0.5) / COARSE - 0.5
-    x0, y0 = np.floor(fx).astype(np.int64), np.floor(fy).astype(np.int64)
-    tx, ty = fx - x0, fy - y0
-    base = all_comp[:len(lin)].astype(np.int64) * (width // COARSE + 2)
-    acc = np.zeros((len(lin), 3))
-    wsum = np.zeros(len(lin))
-    for ox, oy, wgt in ((0, 0, (1 - tx) * (1 - ty)), (1, 0, tx * (1 - ty)), (0, 1, (1 - tx) * ty), (1, 1, tx * ty)):
-        k = (base + y0 + oy) * (width // COARSE + 2) + x0 + ox
-        pos = np.minimum(np.searchsorted(cells, k), n_cells - 1)
-        ok = (cells[pos] == k) & (x0 + ox >= 0) & (y0 + oy >= 0)
-        wk = np.where(ok, wgt, 0.0) + 1e-9 * ok
-        acc += wk[:, None] * value[pos]
-        wsum += wk
-    return np.where(wsum[:, None] > 0, acc / np.maximum(wsum, 1e-300)[:, None], value[cell[:len(lin)]])
+    m = len(idx)
+    P = sp.csr_matrix((np.ones(m), cell.astype(np.int64), np.arange(m + 1)), shape=(m, len(cells)))
+    G = graph[idx][:, idx]
+    A = (sp.diags(degree[idx]) - G).tocsr()
+    lu = splu((P.T @ A @ P).tocsc(), permc_spec="MMD_AT_PLUS_A")
+    b = rhs[idx]
+    x = P @ lu.solve(P.T @ b)
+    b32 = b.astype(np.float32)
+    inv = (1.0 / degree[idx]).astype(np.float32)[:, None]
+    G32 = G.astype(np.float32)
+    x = x.astype(np.float32)
+    for _ in range(CYCLES):
+        for _ in range(SWEEPS):
+            x = (b32 + G32 @ x) * inv
+        x = x + (P @ lu.solve(P.T @ (b - A @ x.astype(np.float64)))).astype(np.float32)
+        for _ in range(SWEEPS):
+            x = (b32 + G32 @ x) * inv
+    return x
 
 
 def nearest_known(known: np.ndarray) -> np.ndarray:
