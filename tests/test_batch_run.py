@@ -154,6 +154,49 @@ def test_parallel_processes_give_the_same_results(data: Path, tmp_path: Path) ->
     print(f"2 jobs + 1 failing in 2 processes: {parallel_s:.1f} s")
 
 
+def test_a_dying_worker_fails_no_other_job(data: Path, tmp_path: Path, monkeypatch, caplog) -> None:
+    """A worker process that dies (out of memory, killed) breaks the whole process pool, which
+    then fails every job it still held; those jobs run again, each in a process of its own.
+    The pool is replaced by one in this process whose first pool breaks after one job (killing a
+    real worker can hang CPython's executor when the kill lands inside its queue operations)."""
+    import logging
+    from concurrent.futures import Future
+    from concurrent.futures.process import BrokenProcessPool
+
+    from frontex_sfm.batch import runner
+
+    pools = []
+
+    class FakePool:
+        def __init__(self, max_workers, mp_context):
+            self.workers = max_workers
+            pools.append(self)
+
+        def __enter__(self):
+            return self
+
+        def __exit__(self, *exc):
+            return False
+
+        def submit(self, fn, *args):
+            fut = Future()
+            if len(pools) == 1 and getattr(self, "ran", 0) >= 1:
+                fut.set_exception(BrokenProcessPool("A process in the process pool was terminated abruptly"))
+            else:
+                self.ran = getattr(self, "ran", 0) + 1
+                fut.set_result(fn(*args))
+            return fut
+
+    monkeypatch.setattr(runner, "ProcessPoolExecutor", FakePool)
+    path = jobs_file(tmp_path, "street.yaml", GOOD + FAILING, data)
+    with caplog.at_level(logging.WARNING, logger="frontex_sfm"):
+        results = run_batch(path, jobs=2)
+    assert "a worker process died; 2 job(s) run again" in caplog.text
+    assert [p.workers for p in pools] == [2, 1, 1]
+    assert [(r.name, r.status) for r in results] == [("a", "done"), ("b", "done"), ("broken", "failed")]
+    assert "BrokenProcessPool" not in (results[2].error or "")
+
+
 def test_dask_local_cluster(data: Path, tmp_path: Path) -> None:
     distributed = pytest.importorskip("distributed")
     path = jobs_file(tmp_path, "street.yaml", GOOD + FAILING, data)

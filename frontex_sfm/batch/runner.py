@@ -25,6 +25,7 @@ import sys
 import time
 import traceback
 from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures.process import BrokenProcessPool
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -429,15 +430,30 @@ def _run_processes(job_list: list[Job], force: bool, workers: int, finished) -> 
     workers = min(workers, len(job_list))
     log.info("running %d jobs in %d processes (each job's full log: OUTPUT/%s)", len(job_list), workers, LOG_NAME)
     ctx = multiprocessing.get_context("spawn")
+    broken: list[int] = []
     with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
         futures = {pool.submit(run_job, job, force, True): i for i, job in enumerate(job_list)}
         for fut in as_completed(futures):
             i = futures[fut]
             try:
                 result = fut.result()
-            except Exception as exc:  # the worker process died (e.g. out of memory)
+            except BrokenProcessPool:
+                # One worker died (out of memory, killed): the pool fails every job it still held,
+                # though only one of them was the cause.
+                broken.append(i)
+                continue
+            except Exception as exc:
                 result = _failed(job_list[i], exc)
             finished(i, result)
+    if broken:
+        log.warning("a worker process died; %d job(s) run again, each in a process of its own", len(broken))
+    for i in sorted(broken):  # a job that kills its process again now fails alone
+        with ProcessPoolExecutor(max_workers=1, mp_context=ctx) as pool:
+            try:
+                result = pool.submit(run_job, job_list[i], force, True).result()
+            except Exception as exc:  # its worker process died (e.g. out of memory)
+                result = _failed(job_list[i], exc)
+        finished(i, result)
 
 
 def _run_dask(job_list: list[Job], force: bool, scheduler: str | None, workers: int, finished) -> None:
