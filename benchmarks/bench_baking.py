@@ -42,7 +42,7 @@ def prepare(ws: Path, state_dir: Path, threads: int | None):
     from frontex_sfm.texturing.view_selection import select_views
     from frontex_sfm.texturing.visibility import render_depth_maps
 
-    path = state_dir / f"{ws.name}.pkl"
+    path = state_dir / f"{ws.name}.reach.pkl"  # states cached before DepthMap.reach lack it
     if path.is_file():
         with open(path, "rb") as fh:
             return pickle.load(fh)

@@ -161,7 +161,6 @@ def _rasterize(corner_texel: np.ndarray, face_ids: np.ndarray, size: tuple[int, 
     y_lo = np.clip(np.floor(np.minimum(np.minimum(py[0], py[1]), py[2])), 0, height)
     y_hi = np.clip(np.ceil(np.maximum(np.maximum(py[0], py[1]), py[2])), 0, height)
     ny = np.maximum(y_hi - y_lo, 0).astype(np.int64)
-    nx = np.maximum(x_hi - x_lo, 0).astype(np.int64)
     # Edge k (corner k to k + 1) as d_k = a x + b y + c, positive inside, (a, b) a unit normal;
     # a texel square reaches m_k = (|a| + |b|) / 2 past the edge from its centre.
     ex = [px[(k + 1) % 3] - px[k] for k in range(3)]
@@ -567,10 +566,8 @@ class _Baker:
     def _prepare_photo(self, v: int) -> None:
         if v not in self._edges:  # each photo is prepared by one thread (its rank-0 job)
             self._edges[v] = edge_distance(self.views[v], self.depth_maps[v], self.min_angle_cos).ravel()
-            # The per-texel test allows for the surface's own slope (DepthMap.reach) where the
-            # depth map has it.
-            dm = self.depth_maps[v]
-            self._near[v] = (dm.reach if dm.reach is not None else dm.near).ravel()
+            # The per-texel test allows for the surface's own slope (DepthMap.reach).
+            self._near[v] = self.depth_maps[v].reach.ravel()
 
     def test_best(self, v: int) -> list[tuple[np.ndarray, np.ndarray]]:
         """Rank 0: the texels whose face's best photo is v, per page: (seen, clean) (n,) bool."""
@@ -931,8 +928,7 @@ def _finish_page(page: _Page, image: np.ndarray, painted: np.ndarray, no_photo: 
         holes = holes[np.argsort(page.lin[holes], kind="stable")]  # fill_holes wants them ascending
         chart_map = np.full(width * height, -1, dtype=np.int32)
         chart_map[page.lin] = np.repeat(chart_of_face[page.faces], page.counts)  # = chart_of_face[page.face]
-        unanchored = fill_holes(image, chart_map, page.lin[holes], "flat" if unseen_fill == "flat" else "smooth",
-                                threads)
+        unanchored = fill_holes(image, chart_map, page.lin[holes], "flat" if unseen_fill == "flat" else "smooth")
         del chart_map
         if unanchored.any():
             lone = holes[unanchored]

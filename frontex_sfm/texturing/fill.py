@@ -44,9 +44,9 @@ def _neighbours(hole_lin: np.ndarray, chart_map: np.ndarray, width: int) -> np.n
     return out
 
 
-def fill_holes(page: np.ndarray, chart_map: np.ndarray, holes: np.ndarray, mode: str = "smooth",
-               threads: int | None = 1) -> np.ndarray:
-    """Fill the hole texels of every chart from the chart's painted texels (in place).
+def fill_holes(page: np.ndarray, chart_map: np.ndarray, holes: np.ndarray, mode: str = "smooth") -> np.ndarray:
+    """Fill the hole texels of every chart from the chart's painted texels (in place), on one
+    thread (one system: the same result for every thread count).
 
     Args:
         page: (H, W, 3) uint8 colours; painted texels hold their colours.
@@ -54,8 +54,6 @@ def fill_holes(page: np.ndarray, chart_map: np.ndarray, holes: np.ndarray, mode:
             not holes count as painted.
         holes: (M,) linear indices (y * W + x) of the texels to fill, ascending.
         mode: "smooth" (membrane) or "flat" (mean of the painted texels around each hole).
-        threads: accepted for the callers; the fill runs on one thread (one system, the same
-            result for every count).
 
     Returns:
         (M,) bool: the holes that had no painted texel of their chart around them (not filled).
