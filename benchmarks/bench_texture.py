@@ -22,6 +22,7 @@ pixel); the figure must not drop when the code gets faster.
     python benchmarks/bench_texture.py                         # relief, object, building
     python benchmarks/bench_texture.py --scene million          # the 1M-face / 30 x 12 MP run
     python benchmarks/bench_texture.py --scene million --views 10 30   # memory vs photos
+    python benchmarks/bench_texture.py --scene million --views 10 --faces 250000 500000 1000000  # vs faces
     python benchmarks/bench_texture.py --scene relief --flags "--threads 1" --repeat 3
 """
 
@@ -51,8 +52,9 @@ EVAL_SUPERSAMPLE = 3
 DEFAULT_VIEWS = {"relief": 10, "object": 24, "building": 10, "million": 30}
 
 
-def build_scene(name: str, n_views: int):
-    """The synthetic scene (deterministic: rebuilt for the truth renders, never stored)."""
+def build_scene(name: str, n_views: int, n_faces: int | None = None):
+    """The synthetic scene (deterministic: rebuilt for the truth renders, never stored);
+    ``n_faces`` sets the million scene's face count (default 1,000,000)."""
     from frontex_sfm import synthetic as syn
 
     if name == "relief":
@@ -66,7 +68,7 @@ def build_scene(name: str, n_views: int):
         scene = syn.demo_scene()
         scene.views = scene.views[:n_views]
         return scene
-    return syn.benchmark_scene(n_faces=1_000_000, n_views=n_views, width=4000, height=3000)
+    return syn.benchmark_scene(n_faces=n_faces or 1_000_000, n_views=n_views, width=4000, height=3000)
 
 
 def eval_views(name: str):
@@ -92,14 +94,14 @@ def eval_views(name: str):
     return views
 
 
-def make_workspace(name: str, root: Path, n_views: int) -> Path:
+def make_workspace(name: str, root: Path, n_views: int, n_faces: int | None = None) -> Path:
     from frontex_sfm.synthetic import render_photos, write_colmap_workspace
 
-    ws = root / f"{name}_{n_views}"
+    ws = root / (f"{name}_{n_views}" if not n_faces else f"{name}_{n_views}_{n_faces}")
     if (ws / "sparse" / "0" / "images.bin").is_file():
         return ws
     t0 = time.perf_counter()
-    scene = build_scene(name, n_views)
+    scene = build_scene(name, n_views, n_faces)
     tmp = Path(tempfile.mkdtemp(dir=root, prefix=f".{ws.name}."))
     if name == "million":
         photos = [img for img, _ in render_photos(scene, supersample=1, scale=0.25)]
@@ -157,14 +159,14 @@ def stage_rates(ws: Path, report: dict, visibility_resolution: int = 1024) -> st
                       rate(report["texels_painted"], "baking", "texels")])
 
 
-def held_out_psnr(name: str, n_views: int, out: Path) -> list[float]:
+def held_out_psnr(name: str, n_views: int, out: Path, n_faces: int | None = None) -> list[float]:
     """PSNR (dB) of the written OBJ rendered from :func:`eval_views` against the true texture,
     inside the mask where both renders hit the mesh."""
     import trimesh
 
     from frontex_sfm.synthetic import psnr, render_textured, render_truth
 
-    scene = build_scene(name, n_views)
+    scene = build_scene(name, n_views, n_faces)
     loaded = trimesh.load(out / "model.obj", process=False, maintain_order=True, group_material=True)
     meshes = [loaded] if isinstance(loaded, trimesh.Trimesh) else list(loaded.geometry.values())
     vertices, faces, corner_uvs, face_page, pages = [], [], [], [], []
@@ -194,6 +196,8 @@ def main() -> None:
     parser.add_argument("--scene", choices=["relief", "object", "building", "million", "all"], nargs="+",
                         default=["relief", "object", "building"])
     parser.add_argument("--views", type=int, nargs="+", help="photo counts to run (default: the scene's)")
+    parser.add_argument("--faces", type=int, nargs="+",
+                        help="face counts of the million scene to run (default 1,000,000): memory vs faces")
     parser.add_argument("--cache", default=os.path.join(tempfile.gettempdir(), "frontex_bench_v2"))
     parser.add_argument("--flags", default="", help='extra texturing flags, e.g. "--threads 1 --formats glb"')
     parser.add_argument("--repeat", type=int, default=1, help="runs per scene (figures of each, then the median)")
@@ -204,9 +208,12 @@ def main() -> None:
     scenes = list(TARGETS) if "all" in args.scene else args.scene
     print(f"# {os.cpu_count()} cores, load {os.getloadavg()[0]:.2f}; flags: {args.flags or '(defaults)'}", flush=True)
     start_load = os.getloadavg()[0]
+    scaling: dict[str, list[tuple[int, int, float, float]]] = {}
     for name in scenes:
-        for n_views in args.views or [DEFAULT_VIEWS[name]]:
-            ws = make_workspace(name, root, n_views)
+        cases = [(v, f) for v in args.views or [DEFAULT_VIEWS[name]]
+                 for f in (args.faces if name == "million" and args.faces else [None])]
+        for n_views, n_faces in cases:
+            ws = make_workspace(name, root, n_views, None if n_faces == 1_000_000 else n_faces)
             runs = []
             for _ in range(args.repeat):
                 runs.append(run_texturing(ws, shlex.split(args.flags)))
@@ -221,15 +228,22 @@ def main() -> None:
             peak = max(r["peak_gb"] for r in runs)
             target_s, target_gb = TARGETS[name]
             verdict = "met" if wall < target_s and (target_gb is None or peak < target_gb) else "NOT met"
-            line = (f"{name} summary: median wall {wall:.2f} s (target < {target_s:g} s"
-                    f"{f', < {target_gb:g} GB' if target_gb else ''}: {verdict}), "
+            default_case = n_views == DEFAULT_VIEWS[name] and n_faces in (None, 1_000_000)
+            target = (f"target < {target_s:g} s{f', < {target_gb:g} GB' if target_gb else ''}: {verdict}"
+                      if default_case else "not the target's case")
+            scaling.setdefault(name, []).append((n_views, rep["faces"], wall, peak))
+            line = (f"{name} summary: median wall {wall:.2f} s ({target}), "
                     f"median CPU {float(np.median([r['cpu_s'] for r in runs])):.2f} s, peak {peak:.2f} GB")
             if not args.no_psnr:
-                figures = held_out_psnr(name, n_views, runs[-1]["out"])
+                figures = held_out_psnr(name, n_views, runs[-1]["out"], n_faces)
                 line += ", held-out PSNR " + " / ".join(f"{p:.2f}" for p in figures) + " dB"
             print(line, flush=True)
             for r in runs:
                 shutil.rmtree(r["out"].parent, ignore_errors=True)
+    for name, rows in scaling.items():
+        if len(rows) > 1:  # memory against photos and faces: flat in photos, linear in faces
+            print(f"{name} scaling: " + "; ".join(f"{v} photos, {f} faces: {w:.1f} s, {g:.2f} GB"
+                                                  for v, f, w, g in rows), flush=True)
     print(f"# load {start_load:.2f} at the start, {os.getloadavg()[0]:.2f} at the end (1-minute averages; "
           "wall times above about 2 mean other processes shared the cores: compare CPU seconds)", flush=True)
 
