@@ -62,6 +62,7 @@ class RayCaster:
         # embreex builds the BVH on the first query: build it here, before any thread may query.
         self._scene.run(np.zeros((1, 3), np.float32), np.ones((1, 3), np.float32))
         self._local, self._faces = local, faces
+        self.local_vertices32 = np.ascontiguousarray(local, dtype=np.float32)  # what Embree holds
         self._planes: tuple[np.ndarray, np.ndarray] | None = None
 
     def _hit_planes(self) -> tuple[np.ndarray, np.ndarray]:
@@ -76,7 +77,8 @@ class RayCaster:
         """Ray parameter (N,) float32 of the first hit (inf for none) along ``origin + s *
         direction`` (one (3,) origin, (N, 3) directions), as Embree returns it (float32, enough
         for the visibility test's tolerance; no recomputation on the hit face)."""
-        directions = np.ascontiguousarray(directions, dtype=np.float32).reshape(-1, 3)
+        # Any (N, 3) float32 layout: embreex reads through the strides (a transposed (3, N) too).
+        directions = np.asarray(directions, dtype=np.float32).reshape(-1, 3)
         # One origin for all rays: a (N, 3) view of one row (stride 0), not N copies of it.
         row = (np.asarray(origin, dtype=np.float64) - self.offset).astype(np.float32).reshape(1, 3)
         origins = np.lib.stride_tricks.as_strided(row, shape=directions.shape, strides=(0, row.strides[1]))
@@ -142,21 +144,99 @@ def buffer_shape(view: View, max_side: int) -> tuple[int, int]:
     return max(1, int(round(view.height * f))), max(1, int(round(view.width * f)))
 
 
+#: Cast only the pixels of a row span when the spans cover less than this share of their
+#: bounding rectangle (else the whole rectangle: the gather would cost more than the misses).
+SPAN_GATHER_BELOW = 0.9
+
+
+def _footprint(caster: RayCaster, view: View, shape: tuple[int, int], scale: np.ndarray):
+    """Per buffer row, the pixel columns ``[j0, j1]`` (inclusive, (h,) int64 each; empty rows
+    have j0 > j1) outside which no ray of the pinhole ``view`` can hit the mesh; None when the
+    bound does not hold (a vertex on or behind the camera plane, or projected absurdly far).
+
+    A ray through a buffer pixel centre that hits a face meets it at a point whose projection is
+    that centre, inside the projection of the face, so inside the convex hull of the projected
+    vertices (all in front of the camera). That hull lies in the octagon bounded by the extremes
+    of u, v, u + v and u - v over the vertices (buffer coordinates: pixel centres at integers),
+    widened by a pixel for Embree's float32 arithmetic. The pixels outside are misses: their
+    depth is inf without casting, exactly what the cast would return."""
+    h, w = shape
+    K, R = view.K, view.R
+    local = caster.local_vertices32
+    centre = (view.center - caster.offset).astype(np.float32)
+    cam = (local - centre) @ R.T.astype(np.float32)  # (V, 3) camera frame, float32 is plenty here
+    z = cam[:, 2]
+    if not len(z) or not float(z.min()) > 0:
+        return None
+    u = cam[:, 0] / z
+    u *= np.float32(K[0, 0] / scale[0])
+    u += np.float32(K[0, 2] / scale[0] - 0.5)
+    v = cam[:, 1] / z
+    v *= np.float32(K[1, 1] / scale[1])
+    v += np.float32(K[1, 2] / scale[1] - 0.5)
+    s, d = u + v, u - v
+    ext = np.array([u.min(), u.max(), v.min(), v.max(), s.min(), s.max(), d.min(), d.max()], dtype=np.float64)
+    if not np.isfinite(ext).all() or np.abs(ext).max() > 1e7:
+        return None
+    umin, umax, vmin, vmax, smin, smax, dmin, dmax = ext
+    margin = 1.0
+    i = np.arange(h, dtype=np.float64)
+    lo = np.maximum(np.maximum(umin, smin - i), dmin + i) - margin
+    hi = np.minimum(np.minimum(umax, smax - i), dmax + i) + margin
+    j0 = np.maximum(np.ceil(lo), 0).astype(np.int64)
+    j1 = np.minimum(np.floor(hi), w - 1).astype(np.int64)
+    outside = (i < vmin - margin) | (i > vmax + margin)
+    j0[outside], j1[outside] = 1, 0
+    return j0, j1
+
+
+def _pinhole_depth(caster: RayCaster, view: View, shape: tuple[int, int], scale: np.ndarray) -> np.ndarray:
+    """(h, w) float32 ray-cast depth of a pinhole photo: K^-1 [u v 1] is separable over the
+    pixel grid, R^T (x, y, 1) = x R0 + y R1 + R2, with camera-frame z = 1, so the hit parameter
+    is the depth z. Only the pixels of the footprint (:func:`_footprint`) are cast. The
+    directions are built as three component planes (float64 sums stored as float32) and handed
+    to Embree as a strided (N, 3) view: an interleaved (h, w, 3) array costs a numpy loop of
+    length 3 per pixel."""
+    h, w = shape
+    K, R = view.K, view.R
+    x = ((np.arange(w) + 0.5) * scale[0] - K[0, 2]) / K[0, 0]
+    y = ((np.arange(h) + 0.5) * scale[1] - K[1, 2]) / K[1, 1]
+    depth = np.full((h, w), np.inf, dtype=np.float32)
+    span = _footprint(caster, view, shape, scale)
+    if span is None:
+        r0, r1, c0, c1 = 0, h, 0, w
+    else:
+        j0, j1 = span
+        rows = np.flatnonzero(j1 >= j0)
+        if not len(rows):
+            return depth  # the mesh is outside the photo
+        r0, r1 = int(rows[0]), int(rows[-1]) + 1
+        c0, c1 = int(j0[rows].min()), int(j1[rows].max()) + 1
+    planes = np.empty((3, r1 - r0, c1 - c0), dtype=np.float32)
+    for k in range(3):
+        np.add((x[c0:c1] * R[0, k])[None, :], (y[r0:r1] * R[1, k] + R[2, k])[:, None], out=planes[k],
+               casting="same_kind")
+    planes = planes.reshape(3, -1)
+    window = depth[r0:r1, c0:c1]
+    if span is not None:
+        cols = np.arange(c0, c1)
+        inside = (cols[None, :] >= j0[r0:r1, None]) & (cols[None, :] <= j1[r0:r1, None])
+        if inside.mean() < SPAN_GATHER_BELOW:
+            idx = np.flatnonzero(inside)
+            cast = np.full(inside.size, np.inf, dtype=np.float32)
+            cast[idx] = caster.depth_along(view.center, planes[:, idx].T)
+            window[...] = cast.reshape(window.shape)
+            return depth
+    window[...] = caster.depth_along(view.center, planes.T).reshape(window.shape)
+    return depth
+
+
 def render_depth(caster: RayCaster, view: View, max_side: int = 1024) -> DepthMap:
     """Ray cast the depth map of one photo through its full camera model."""
     h, w = buffer_shape(view, max_side)
     scale = np.array([view.width / w, view.height / h])
-    if view.is_pinhole:  # K^-1 [u v 1], separable over the pixel grid: R^T (x, y, 1) = x R0 + y R1 + R2
-        K, R = view.K, view.R
-        x = ((np.arange(w) + 0.5) * scale[0] - K[0, 2]) / K[0, 0]
-        y = ((np.arange(h) + 0.5) * scale[1] - K[1, 2]) / K[1, 1]
-        # Direction R^T (x, y, 1) has camera-frame z = 1, so the hit parameter is the depth z.
-        dirs = np.empty((h, w, 3), dtype=np.float32)
-        row = x[:, None] * R[0]  # (w, 3)
-        for i in range(h):  # one row of w directions at a time: float64 sums, stored as float32
-            np.add(row, y[i] * R[1] + R[2], out=dirs[i], casting="same_kind")
-        depth = caster.depth_along(view.center, dirs.reshape(-1, 3))
-        return _depth_map(depth.reshape(h, w), scale, view)
+    if view.is_pinhole:
+        return _depth_map(_pinhole_depth(caster, view, (h, w), scale), scale, view)
     cols, rows = np.meshgrid(np.arange(w) + 0.5, np.arange(h) + 0.5)
     pixels = np.stack([cols.ravel() * scale[0], rows.ravel() * scale[1]], axis=1)
     normalized = np.asarray(view.camera.cam_from_img(pixels), dtype=np.float64).reshape(-1, 2)
@@ -181,21 +261,32 @@ def surface_slope(depth: np.ndarray, pixel_angle: float) -> np.ndarray:
     surface), their norm, at most ``MAX_SLOPE_TAN * pixel_angle`` times the depth; 0 where no
     surface is hit. ``pixel_angle``: radians per buffer pixel."""
     d = depth.astype(np.float32, copy=False)
+    h, w = d.shape
     finite = np.isfinite(d)
     g2 = np.zeros(d.shape, dtype=np.float32)
     g = np.empty(d.shape, dtype=np.float32)
+    ok = np.empty(d.shape, dtype=bool)
     with np.errstate(invalid="ignore"):
-        for dd, gg in ((d, g), (d.T, g.T)):  # along rows, then along columns (transposed views)
-            if len(dd) < 2:
+        # Down the columns, then along the rows: both on C-ordered slices (no transposed views,
+        # whose strided reads and writes cost more than the arithmetic).
+        for axis, n in ((0, h), (1, w)):
+            if n < 2:
                 continue  # no neighbour along this axis: no slope
             # One-sided steps: inf next to background, nan between two (fmin skips a nan); the
-            # border pixels have one side only. In place, without padded copies.
-            step = np.abs(np.diff(dd, axis=0))
-            np.fmin(step[:-1], step[1:], out=gg[1:-1])
-            gg[0], gg[-1] = step[0], step[-1]
-            np.copyto(g, 0.0, where=~np.isfinite(g))
-            g *= g
-            g2 += g
+            # border pixels have one side only.
+            if axis == 0:
+                step = np.abs(d[1:] - d[:-1])
+                np.fmin(step[:-1], step[1:], out=g[1:-1])
+                g[0], g[-1] = step[0], step[-1]
+            else:
+                step = np.abs(d[:, 1:] - d[:, :-1])
+                np.fmin(step[:, :-1], step[:, 1:], out=g[:, 1:-1])
+                g[:, 0], g[:, -1] = step[:, 0], step[:, -1]
+            # Non-finite steps count as 0: squared and summed only where finite (g >= 0, so
+            # g < inf is exactly "finite").
+            np.less(g, np.inf, out=ok)
+            np.multiply(g, g, out=g, where=ok)
+            np.add(g2, g, out=g2, where=ok)
         slope = np.sqrt(g2, out=g2)
         np.minimum(slope, np.float32(MAX_SLOPE_TAN * pixel_angle) * d, out=slope, where=finite)
     np.copyto(slope, 0.0, where=~finite)
@@ -205,7 +296,9 @@ def surface_slope(depth: np.ndarray, pixel_angle: float) -> np.ndarray:
 def _depth_map(depth: np.ndarray, scale: np.ndarray, view: View) -> DepthMap:
     near = cv2.erode(depth, np.ones((3, 3), np.uint8), borderType=cv2.BORDER_REPLICATE)
     pixel_angle = float(np.mean(scale)) / max(float(np.sqrt(view.K[0, 0] * view.K[1, 1])), 1e-12)
-    reach = near + np.float32(SLOPE_REACH) * surface_slope(depth, pixel_angle)
+    reach = surface_slope(depth, pixel_angle)
+    np.multiply(reach, np.float32(SLOPE_REACH), out=reach)
+    reach += near
     return DepthMap(depth=depth, near=near, scale=scale, reach=reach)
 
 
