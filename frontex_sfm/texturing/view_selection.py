@@ -22,11 +22,12 @@ to the next one per texel where the best photo does not see a texel, and a seam-
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass
 
 import numpy as np
 
-from ..cameras.view import View, cam_to_img, project_points
+from ..cameras.view import View, cam_to_img
 from ..progress import Progress
 from .parallel import thread_map
 from .visibility import DepthMap, points_visible
@@ -62,16 +63,96 @@ SMALL_FACE_PX = 64.0  # faces smaller than this in a photo are tested for visibi
 
 class FaceGeometry:
     """What every photo's scoring needs of the mesh, computed once: centroids (F, 3) and their
-    columns, corner indices as three contiguous columns, normal . centroid (F,). One-dimensional
-    gathers of contiguous columns are several times cheaper than gathers of (N, 3) rows, which is
-    where most of the per-photo time went."""
+    three contiguous columns, corner indices as three contiguous columns, normal . centroid (F,).
+    One-dimensional gathers of contiguous columns are several times cheaper than gathers of
+    (N, 3) rows, which is where most of the per-photo time went."""
 
     def __init__(self, vertices: np.ndarray, faces: np.ndarray, normals: np.ndarray,
                  centroids: np.ndarray | None = None, n_dot_c: np.ndarray | None = None):
         faces = np.asarray(faces)
         self.centroid = np.ascontiguousarray(vertices[faces].mean(axis=1) if centroids is None else centroids)
+        self.centroid_cols = [np.ascontiguousarray(self.centroid[:, k]) for k in range(3)]
         self.n_dot_c = np.einsum("ij,ij->i", normals, self.centroid) if n_dot_c is None else n_dot_c
         self.corners = [np.ascontiguousarray(faces[:, k]) for k in range(3)]
+
+
+def project_columns(view: View, points: np.ndarray, R: np.ndarray | None = None, t: np.ndarray | None = None
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """u (N,), v (N,) contiguous pixel coordinates (NaN behind the camera) and in_front (N,) of
+    (N, 3) world points: :func:`cameras.view.project_points`, the same values, without its
+    interleaved (N, 2) arrays (pinhole models inline, the same arithmetic). ``R``, ``t``: the
+    view's pose (``view.R``, ``view.t``) if the caller has them. Adding t column by column: a
+    broadcast over (N, 3) runs a numpy loop of length 3 per point, 3x the product's cost."""
+    R = view.R if R is None else R
+    t = view.t if t is None else t
+    m = points @ R.T
+    if not view.is_pinhole:
+        m += t
+        uv, front = cam_to_img(view.camera, m)
+        return np.ascontiguousarray(uv[:, 0]), np.ascontiguousarray(uv[:, 1]), front
+    K = view.K
+    z = m[:, 2] + t[2]
+    front = z > 1e-12
+    z[~front] = np.nan
+    u = m[:, 0] + t[0]
+    u /= z
+    u *= K[0, 0]
+    u += K[0, 2]
+    v = m[:, 1] + t[1]
+    v /= z
+    v *= K[1, 1]
+    v += K[1, 2]
+    return u, v, front
+
+
+class ProjectedVertices:
+    """Vertices (V, 3) projected into one photo, on first use (once, whichever thread asks
+    first; the others wait): ``u``, ``v`` (V,) float64 pixel coordinates (COLMAP convention, NaN
+    behind the camera; :func:`project_columns`) and ``code`` (V,) uint8: 1 in front of the
+    camera, 2 inside the image. Shared by every chunk of faces scored against the photo (and by
+    any other step that needs the same projection)."""
+
+    def __init__(self, view: View, vertices: np.ndarray, R: np.ndarray | None = None, t: np.ndarray | None = None):
+        self._args = (view, vertices, R, t)
+        self._lock = threading.Lock()
+        self._columns: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+
+    def _get(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        with self._lock:
+            if self._columns is None:
+                view = self._args[0]
+                u, v, front = project_columns(*self._args)
+                with np.errstate(invalid="ignore"):  # NaN (behind the camera) compares False
+                    inside = (u >= 0) & (u < view.width) & (v >= 0) & (v < view.height)
+                code = inside.view(np.uint8) << 1
+                code |= front.view(np.uint8)
+                self._columns = (u, v, code)
+            return self._columns
+
+    @property
+    def u(self) -> np.ndarray:
+        return self._get()[0]
+
+    @property
+    def v(self) -> np.ndarray:
+        return self._get()[1]
+
+    @property
+    def code(self) -> np.ndarray:
+        return self._get()[2]
+
+
+def _seen(depth_map: DepthMap, u: np.ndarray, v: np.ndarray, z: np.ndarray, depth_tolerance: float) -> np.ndarray:
+    """(N,) bool: :func:`visibility.points_visible` (strict test) of points whose pixels (u, v)
+    are inside the photo and whose depths z are positive (the caller checked both)."""
+    h, w = depth_map.depth.shape
+    col = (u / depth_map.scale[0]).astype(np.int64)
+    np.clip(col, 0, w - 1, out=col)
+    row = (v / depth_map.scale[1]).astype(np.int64)
+    np.clip(row, 0, h - 1, out=row)
+    row *= w
+    row += col
+    return z * (1.0 - depth_tolerance) <= depth_map.near.ravel()[row]
 
 
 def score_faces(
@@ -87,6 +168,7 @@ def score_faces(
     centroids: np.ndarray | None = None,
     n_dot_c: np.ndarray | None = None,
     geometry: FaceGeometry | None = None,
+    projected: "ProjectedVertices | None" = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Score every face for one photo.
 
@@ -94,6 +176,8 @@ def score_faces(
         vertices: (V, 3) scene frame; faces: (F, 3); normals: (F, 3) unit; areas: (F,) units^2.
         centroids: optional (F, 3) face centroids and n_dot_c (F,) normal . centroid, or
             ``geometry`` (both and more), computed once for all photos by select_views.
+        projected: ``vertices`` projected into this photo (:class:`ProjectedVertices`), when the
+            caller shares one projection between several calls (select_views' chunks).
 
     Returns:
         score: (F,) float32, 0 where the photo cannot paint the face.
@@ -103,46 +187,60 @@ def score_faces(
     n_faces = len(faces)
     out_score = np.zeros(n_faces, dtype=np.float32)
     out_ppu = np.zeros(n_faces, dtype=np.float32)
+    W, H = view.width, view.height
     # Facing the camera and in front of it first (matrix-vector products over all faces), the
-    # rest only for the faces that pass.
+    # rest only for the faces that pass, on contiguous columns.
     R, t = view.R, view.t
     C = -R.T @ t
     to_cam_dot_n = normals @ C - g.n_dot_c
     z_centroid = g.centroid @ R[2] + t[2]
     cand = np.flatnonzero((to_cam_dot_n > 0) & (z_centroid > 0))
-    centroid = np.take(g.centroid, cand, axis=0)
-    to_cam = C - centroid
-    dist = np.sqrt(to_cam[:, 0] * to_cam[:, 0] + to_cam[:, 1] * to_cam[:, 1] + to_cam[:, 2] * to_cam[:, 2])
-    cos_c = to_cam_dot_n[cand] / np.maximum(dist, 1e-300)
+    c_cols = [np.take(col, cand) for col in g.centroid_cols]
+    tx, ty, tz = (C[k] - c_cols[k] for k in range(3))
+    tx *= tx
+    ty *= ty
+    tz *= tz
+    tx += ty
+    tx += tz
+    dist = np.sqrt(tx, out=tx)
+    np.maximum(dist, 1e-300, out=dist)
+    cos_c = np.take(to_cam_dot_n, cand)
+    cos_c /= dist
     keep = np.flatnonzero(cos_c > min_angle_cos)
-    cand, cos_c, centroid = cand[keep], cos_c[keep], np.take(centroid, keep, axis=0)
-    if len(cand) == 0:
+    if len(keep) == 0:
         return out_score, out_ppu
-    # Every vertex projected once (not once per face corner), kept as contiguous columns.
-    uv_vert, front_vert = project_points(view, vertices)
-    u_vert, v_vert = np.ascontiguousarray(uv_vert[:, 0]), np.ascontiguousarray(uv_vert[:, 1])
+    cand, cos_c = cand[keep], cos_c[keep]
+    # Every vertex projected once (not once per face corner), as contiguous columns.
+    p = projected if projected is not None else ProjectedVertices(view, vertices, R, t)
+    u_vert, v_vert, code = p._get()
+    f0, f1, f2 = (np.take(c, cand) for c in g.corners)
+    k0, k1, k2 = code[f0], code[f1], code[f2]
+    all_front = (k0 & k1 & k2 & 1).view(bool)
+    near_image = ((k0 | k1 | k2) & 2).astype(bool)
+    u_c, v_c, _ = project_columns(view, np.take(g.centroid, cand, axis=0), R, t)  # (the centroids are in front: z_centroid > 0)
     with np.errstate(invalid="ignore"):
-        in_image = front_vert & (u_vert >= 0) & (u_vert < view.width) & (v_vert >= 0) & (v_vert < view.height)
-    f0, f1, f2 = (c[cand] for c in g.corners)
-    all_front = front_vert[f0] & front_vert[f1] & front_vert[f2]
-    uv_c, _ = cam_to_img(view.camera, centroid @ R.T + t)  # (the centroids are in front: z_centroid > 0)
-    with np.errstate(invalid="ignore"):
-        inside_c = (uv_c[:, 0] >= 0) & (uv_c[:, 0] < view.width) & (uv_c[:, 1] >= 0) & (uv_c[:, 1] < view.height)
-    near_image = in_image[f0] | in_image[f1] | in_image[f2] | inside_c
-    ok = np.flatnonzero(all_front & near_image)  # every corner in front, and near the image
-    cand, uv_c, cos_c = cand[ok], np.take(uv_c, ok, axis=0), cos_c[ok]
+        inside_c = (u_c >= 0) & (u_c < W) & (v_c >= 0) & (v_c < H)
+    near_image |= inside_c
+    near_image &= all_front
+    ok = np.flatnonzero(near_image)  # every corner in front, and near the image
+    cand, u_c, v_c, cos_c, inside_c = cand[ok], u_c[ok], v_c[ok], cos_c[ok], inside_c[ok]
     f0, f1, f2 = f0[ok], f1[ok], f2[ok]
     u0, v0 = u_vert[f0], v_vert[f0]
     e1u, e1v = u_vert[f1] - u0, v_vert[f1] - v0
     e2u, e2v = u_vert[f2] - u0, v_vert[f2] - v0
-    area_px = 0.5 * np.abs(e1u * e2v - e1v * e2u)
-    area_px = np.where(np.isfinite(area_px), area_px, 0.0)
+    e1u *= e2v
+    e1v *= e2u
+    e1u -= e1v
+    area_px = np.abs(e1u, out=e1u)
+    area_px *= 0.5
+    area_px[~np.isfinite(area_px)] = 0.0
     # Seen fraction: small faces at their centroid, larger ones at FACE_SAMPLES.
     seen_fraction = np.zeros(len(cand))
     small = area_px < SMALL_FACE_PX
-    if small.any():
-        vis, _ = points_visible(view, depth_map, None, depth_tolerance, uv=uv_c[small], z=z_centroid[cand[small]])
-        seen_fraction[small] = vis
+    at_centroid = np.flatnonzero(small & inside_c)  # outside the photo: not seen
+    if len(at_centroid):
+        seen_fraction[at_centroid] = _seen(depth_map, u_c[at_centroid], v_c[at_centroid],
+                                           z_centroid[cand[at_centroid]], depth_tolerance)
     large = np.flatnonzero(~small)
     if len(large):
         samples = np.einsum("sk,fkd->fsd", FACE_SAMPLES, vertices[faces[cand[large]]]).reshape(-1, 3)
@@ -150,14 +248,19 @@ def score_faces(
         seen_fraction[large] = vis.reshape(len(large), len(FACE_SAMPLES)).mean(axis=1)
     s = area_px * seen_fraction
     if score in ("area_angle", "area_angle_border"):
-        s = s * cos_c
+        s *= cos_c
     if score == "area_angle_border":
-        margin = 0.05 * min(view.width, view.height)
-        d_border = np.minimum(np.minimum(uv_c[:, 0], view.width - uv_c[:, 0]),
-                              np.minimum(uv_c[:, 1], view.height - uv_c[:, 1]))
-        s = s * (BORDER_FLOOR + (1.0 - BORDER_FLOOR) * np.clip(np.nan_to_num(d_border) / margin, 0.0, 1.0))
+        margin = 0.05 * min(W, H)
+        d_border = np.minimum(np.minimum(u_c, W - u_c), np.minimum(v_c, H - v_c))
+        d_border = np.nan_to_num(d_border, copy=False)
+        d_border /= margin
+        np.clip(d_border, 0.0, 1.0, out=d_border)
+        d_border *= 1.0 - BORDER_FLOOR
+        d_border += BORDER_FLOOR
+        s *= d_border
     out_score[cand] = s
-    out_ppu[cand] = np.sqrt(area_px / np.maximum(areas[cand], 1e-300))
+    area_px /= np.maximum(areas[cand], 1e-300)
+    out_ppu[cand] = np.sqrt(area_px, out=area_px)
     return out_score, out_ppu
 
 
@@ -165,20 +268,13 @@ CHUNK_FACES = 1 << 16  # faces scored together: a fixed split (the same whatever
 
 
 class _Chunk:
-    """A run of faces [lo, hi) with its own vertices (those its faces use, renumbered), so that
-    a photo's scoring of the chunk projects only them, on arrays that stay in the cache."""
+    """A run of faces [lo, hi) (indices into the whole mesh's vertices) with its geometry."""
 
     def __init__(self, lo: int, hi: int, vertices: np.ndarray, faces: np.ndarray, normals: np.ndarray,
-                 areas: np.ndarray, whole: bool):
+                 areas: np.ndarray):
         self.lo, self.hi = lo, hi
-        if whole:  # one chunk: the mesh as given
-            self.vertices, self.faces, self.normals, self.areas = vertices, faces, normals, areas
-        else:
-            used, local = np.unique(np.asarray(faces[lo:hi]), return_inverse=True)
-            self.vertices = vertices[used]
-            self.faces = local.reshape(-1, 3)
-            self.normals, self.areas = normals[lo:hi], areas[lo:hi]
-        self.geometry = FaceGeometry(self.vertices, self.faces, self.normals)
+        self.faces, self.normals, self.areas = faces[lo:hi], normals[lo:hi], areas[lo:hi]
+        self.geometry = FaceGeometry(vertices, self.faces, self.normals)
 
 
 def select_views(
@@ -196,32 +292,43 @@ def select_views(
     threads: int | None = 1,
 ) -> ViewCandidates:
     """The K best photos of every face over all photos (streamed: one photo's scores at a time,
-    merged in photo order). Every photo scores the faces in fixed chunks of CHUNK_FACES, each
-    chunk's scores merged into its own rows of the K best, on ``threads`` threads (None: all
-    cores): the scoring and the merge both run in parallel, and the result does not depend on
-    the thread count (every chunk is computed the same way)."""
+    merged in photo order). Every photo projects the vertices once (ProjectedVertices) and scores
+    the faces in fixed chunks of CHUNK_FACES; the (photo, chunk) items run on ``threads`` threads
+    (None: all cores), photo after photo without waiting for a photo's last chunk, and their
+    scores are merged into the K best in item order. The result does not depend on the thread
+    count (every chunk is computed the same way, and merged in the same order)."""
+    vertices = np.asarray(vertices, dtype=np.float64)
+    faces = np.asarray(faces)
     n_faces = len(faces)
     bounds = list(range(0, n_faces, CHUNK_FACES)) + [n_faces]
-    whole = len(bounds) <= 2
-    chunks = [_Chunk(lo, hi, vertices, faces, normals, areas, whole) for lo, hi in zip(bounds[:-1], bounds[1:])]
+    chunks = [_Chunk(lo, hi, vertices, faces, normals, areas) for lo, hi in zip(bounds[:-1], bounds[1:])]
     # The K best so far as K contiguous columns each (best first): a photo's scores are inserted
     # on the rows it enters only (_insert), chunk by chunk into views of these columns.
     top_s = [np.zeros(n_faces, dtype=np.float32) for _ in range(k)]
     top_v = [np.full(n_faces, -1, dtype=np.int32) for _ in range(k)]
     top_p = [np.zeros(n_faces, dtype=np.float32) for _ in range(k)]
 
-    with Progress(len(views), "photos scored", "photo") as bar:
+    def items():
         for index, (view, depth_map) in enumerate(zip(views, depth_maps)):
-            def score_chunk(c: _Chunk, view=view, depth_map=depth_map, index=index) -> None:
-                s, ppu = score_faces(view, depth_map, c.vertices, c.faces, c.normals, c.areas, score=score,
-                                     min_angle_cos=min_angle_cos, depth_tolerance=depth_tolerance,
-                                     geometry=c.geometry)
-                _insert([t[c.lo:c.hi] for t in top_s], [t[c.lo:c.hi] for t in top_v],
-                        [t[c.lo:c.hi] for t in top_p], index, s, ppu)
+            projected = ProjectedVertices(view, vertices)  # projected by the first chunk that needs it
+            for c in chunks:
+                yield index, view, depth_map, projected, c
 
-            for _ in thread_map(score_chunk, chunks, threads):
-                pass
-            bar.step("  view selection %d/%d: %s", index + 1, len(views), view.name)
+    def score_chunk(item):
+        index, view, depth_map, projected, c = item
+        s, ppu = score_faces(view, depth_map, vertices, c.faces, c.normals, c.areas, score=score,
+                             min_angle_cos=min_angle_cos, depth_tolerance=depth_tolerance,
+                             geometry=c.geometry, projected=projected)
+        return index, view, c, s, ppu
+
+    with Progress(len(views), "photos scored", "photo") as bar:
+        done = 0
+        for index, view, c, s, ppu in thread_map(score_chunk, items(), threads):
+            _insert([t[c.lo:c.hi] for t in top_s], [t[c.lo:c.hi] for t in top_v],
+                    [t[c.lo:c.hi] for t in top_p], index, s, ppu)
+            done += 1
+            if done % len(chunks) == 0:
+                bar.step("  view selection %d/%d: %s", index + 1, len(views), view.name)
     top_view, top_score, top_ppu = (np.stack(t, axis=1) for t in (top_v, top_s, top_p))
     top_view[top_score <= 0] = -1
     return ViewCandidates(view=top_view, score=top_score, pixels_per_unit=top_ppu)
