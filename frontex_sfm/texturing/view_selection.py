@@ -70,10 +70,23 @@ class FaceGeometry:
     def __init__(self, vertices: np.ndarray, faces: np.ndarray, normals: np.ndarray,
                  centroids: np.ndarray | None = None, n_dot_c: np.ndarray | None = None):
         faces = np.asarray(faces)
-        self.centroid = np.ascontiguousarray(vertices[faces].mean(axis=1) if centroids is None else centroids)
-        self.centroid_cols = [np.ascontiguousarray(self.centroid[:, k]) for k in range(3)]
-        self.n_dot_c = np.einsum("ij,ij->i", normals, self.centroid) if n_dot_c is None else n_dot_c
         self.corners = [np.ascontiguousarray(faces[:, k]) for k in range(3)]
+        if centroids is None:
+            # vertices[faces].mean(axis=1), the same sums ((a + b) + c) / 3, on 1-D columns.
+            columns = [np.ascontiguousarray(vertices[:, k]) for k in range(3)]
+            self.centroid_cols = []
+            for col in columns:
+                c = col[self.corners[0]] + col[self.corners[1]]
+                c += col[self.corners[2]]
+                c /= 3
+                self.centroid_cols.append(c)
+            self.centroid = np.empty((len(faces), 3))
+            for k, c in enumerate(self.centroid_cols):
+                self.centroid[:, k] = c
+        else:
+            self.centroid = np.ascontiguousarray(centroids)
+            self.centroid_cols = [np.ascontiguousarray(self.centroid[:, k]) for k in range(3)]
+        self.n_dot_c = np.einsum("ij,ij->i", normals, self.centroid) if n_dot_c is None else n_dot_c
 
 
 def project_columns(view: View, points: np.ndarray, R: np.ndarray | None = None, t: np.ndarray | None = None
@@ -344,19 +357,25 @@ def _insert(top_s: list[np.ndarray], top_v: list[np.ndarray], top_p: list[np.nda
     x = s[rows]
     # The new photo goes before the first column it beats strictly (ties keep the earlier
     # photo: deterministic); the columns are sorted best first, so that column is the number
-    # of columns at least as good. Only the entries after it move (down one), per position.
+    # of columns at least as good. The entries from it on move down one: column j takes column
+    # j - 1 on the rows whose new entry goes before j (right to left, so each is read first).
     pos = np.zeros(len(rows), dtype=np.int8)
     for col in top_s[:-1]:
         pos += col[rows] >= x
     K = len(top_s)
+    # Photos are inserted in index order: before photo ``index`` only the first ``index``
+    # columns hold entries, and moving the empty ones would copy zeros onto zeros.
+    for j in range(min(K - 1, index), 0, -1):
+        r = rows[pos < j]
+        if len(r) == 0:
+            break  # (fewer rows move at every step left)
+        for top in (top_s, top_v, top_p):
+            top[j][r] = top[j - 1][r]
     for p in range(K):
         sel = np.flatnonzero(pos == p)
         if len(sel) == 0:
             continue
         r = rows[sel]
-        for j in range(K - 1, p, -1):
-            for top in (top_s, top_v, top_p):
-                top[j][r] = top[j - 1][r]
         top_s[p][r] = x[sel]
         top_v[p][r] = index
         top_p[p][r] = ppu[r]
