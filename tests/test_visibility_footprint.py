@@ -76,3 +76,45 @@ def test_footprint_holds_every_hit_pixel(vase):
         assert (cols >= span[0][rows]).all() and (cols <= span[1][rows]).all()
         checked += 1
     assert checked >= 8
+
+
+def _slope_reference(d, pixel_angle):
+    """surface_slope from its definition, on the whole map (float32 throughout)."""
+    d = d.astype(np.float32)
+    g2 = np.zeros(d.shape, np.float32)
+    with np.errstate(invalid="ignore"):
+        for a in (d, d.T):
+            step = np.abs(np.diff(a, axis=0))
+            g = np.empty(a.shape, np.float32)
+            g[1:-1] = np.fmin(step[:-1], step[1:])
+            g[0], g[-1] = step[0], step[-1]
+            g[~np.isfinite(g)] = 0
+            g2 += (g * g) if a is d else (g * g).T
+        slope = np.sqrt(g2)
+        cap = np.float32(vis.MAX_SLOPE_TAN * pixel_angle) * d
+        finite = np.isfinite(d)
+        slope[finite] = np.minimum(slope[finite], cap[finite])
+    slope[~finite] = 0
+    return slope
+
+
+@pytest.mark.parametrize("where", ["middle", "corner", "edge", "all", "none", "speck"])
+def test_surface_slope_on_its_window_equals_the_whole_map(where):
+    rng = np.random.default_rng(len(where))
+    h, w = 60, 80
+    yy, xx = np.mgrid[0:h, 0:w]
+    d = (5 + 0.05 * xx + 0.02 * yy + 0.3 * rng.random((h, w))).astype(np.float32)
+    box = {"middle": (slice(20, 40), slice(30, 50)), "corner": (slice(0, 15), slice(0, 20)),
+           "edge": (slice(10, 50), slice(60, 80)), "all": (slice(0, h), slice(0, w)),
+           "none": (slice(0, 0), slice(0, 0)), "speck": (slice(33, 34), slice(7, 8))}[where]
+    keep = np.zeros((h, w), bool)
+    keep[box] = True
+    keep &= rng.random((h, w)) > 0.1  # holes of background inside too
+    if where == "speck":
+        keep[33, 7] = True
+    d[~keep] = np.inf
+    got = vis.surface_slope(d, 0.002)
+    ref = _slope_reference(d, 0.002)
+    assert got.dtype == np.float32 and got.tobytes() == ref.tobytes()
+    if where not in ("none", "speck"):
+        assert (got > 0).mean() > 0.5 * keep.mean()

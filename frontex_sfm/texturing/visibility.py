@@ -162,16 +162,19 @@ def _footprint(caster: RayCaster, view: View, shape: tuple[int, int], scale: np.
     depth is inf without casting, exactly what the cast would return."""
     h, w = shape
     K, R = view.K, view.R
-    local = caster.local_vertices32
-    centre = (view.center - caster.offset).astype(np.float32)
-    cam = (local - centre) @ R.T.astype(np.float32)  # (V, 3) camera frame, float32 is plenty here
-    z = cam[:, 2]
+    # Camera frame R (X - c) in float32 (plenty here), the centre's part column by column (an
+    # (N, 3) broadcast runs a numpy loop of length 3 per vertex).
+    m = caster.local_vertices32 @ R.T.astype(np.float32)
+    rc = (R @ (view.center - caster.offset)).astype(np.float32)
+    z = m[:, 2] - rc[2]
     if not len(z) or not float(z.min()) > 0:
         return None
-    u = cam[:, 0] / z
+    u = m[:, 0] - rc[0]
+    u /= z
     u *= np.float32(K[0, 0] / scale[0])
     u += np.float32(K[0, 2] / scale[0] - 0.5)
-    v = cam[:, 1] / z
+    v = m[:, 1] - rc[1]
+    v /= z
     v *= np.float32(K[1, 1] / scale[1])
     v += np.float32(K[1, 2] / scale[1] - 0.5)
     s, d = u + v, u - v
@@ -261,8 +264,24 @@ def surface_slope(depth: np.ndarray, pixel_angle: float) -> np.ndarray:
     surface), their norm, at most ``MAX_SLOPE_TAN * pixel_angle`` times the depth; 0 where no
     surface is hit. ``pixel_angle``: radians per buffer pixel."""
     d = depth.astype(np.float32, copy=False)
-    h, w = d.shape
     finite = np.isfinite(d)
+    rows, cols = np.flatnonzero(finite.any(axis=1)), np.flatnonzero(finite.any(axis=0))
+    if not len(rows):
+        return np.zeros(d.shape, dtype=np.float32)
+    # Only the window of the hit pixels, with one pixel of background around it where there is
+    # one (the slope is 0 outside; inside, every pixel keeps the neighbours it has in the map).
+    r0, r1 = max(int(rows[0]) - 1, 0), min(int(rows[-1]) + 2, d.shape[0])
+    c0, c1 = max(int(cols[0]) - 1, 0), min(int(cols[-1]) + 2, d.shape[1])
+    if (r1 - r0) * (c1 - c0) < d.size:
+        slope = np.zeros(d.shape, dtype=np.float32)
+        slope[r0:r1, c0:c1] = _window_slope(d[r0:r1, c0:c1], finite[r0:r1, c0:c1], pixel_angle)
+        return slope
+    return _window_slope(d, finite, pixel_angle)
+
+
+def _window_slope(d: np.ndarray, finite: np.ndarray, pixel_angle: float) -> np.ndarray:
+    """:func:`surface_slope` of a window ``d`` (h, w) float32 with its ``finite`` mask."""
+    h, w = d.shape
     g2 = np.zeros(d.shape, dtype=np.float32)
     g = np.empty(d.shape, dtype=np.float32)
     ok = np.empty(d.shape, dtype=bool)
