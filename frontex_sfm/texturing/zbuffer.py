@@ -79,7 +79,9 @@ def _rasterize(cam_vertices: np.ndarray, faces: np.ndarray, planes, K: np.ndarra
     ax, ay = K[0, 0] / scale[0], K[1, 1] / scale[1]
     bx, by = K[0, 2] / scale[0] - 0.5, K[1, 2] / scale[1] - 0.5
     intr = (ax, ay, bx, by)
-    depth = np.full(h * w, np.inf)
+    # float32 from the start: rounding is monotonic, so the minimum of the rounded depths is the
+    # rounded minimum, the map it always returned (float64 minima, then float32).
+    depth = np.full(h * w, np.inf, dtype=np.float32)
     z = cam_vertices[:, 2]
     with np.errstate(divide="ignore", invalid="ignore"):
         u = ax * cam_vertices[:, 0] / z + bx
@@ -107,7 +109,7 @@ def _rasterize(cam_vertices: np.ndarray, faces: np.ndarray, planes, K: np.ndarra
         return None
     if len(cone):
         _fill_cone(depth, cam_vertices, faces[cone], (h, w), intr)
-    return depth.reshape(h, w).astype(np.float32)
+    return depth.reshape(h, w)
 
 
 def rasterize_depth(cam_vertices: np.ndarray, faces: np.ndarray, K: np.ndarray, shape: tuple[int, int],
@@ -169,14 +171,25 @@ def _fill_spans(depth, pu, pv, v_lo, v_hi, A, B, C, shape) -> None:
     inv_row = B[face] * y + C[face]
     A_row = A[face]
     j0 = np.where(n_cols > 0, j0, 0).astype(np.int64)
+    itype = np.int32 if h * w < 2**31 else np.int64  # pixel indices: half the memory traffic of int64
     for part in _chunks(np.arange(len(face)), n_cols):
+        # Per pixel of the spans: the span's values repeated (sequential, cheaper than gathers
+        # through a repeated span index), the column, the flat index, 1/z.
         counts = n_cols[part]
-        r = np.repeat(part, counts)
-        col = np.arange(len(r)) - np.repeat(np.cumsum(counts) - counts - j0[part], counts)
+        col = np.arange(int(counts.sum()), dtype=itype)
+        col -= np.repeat((np.cumsum(counts) - counts - j0[part]).astype(itype), counts)
+        index = np.repeat((row[part] * w).astype(itype), counts)
+        index += col
+        inv = np.repeat(A_row[part], counts) * col
+        inv += np.repeat(inv_row[part], counts)
         with np.errstate(divide="ignore"):
-            zz = 1.0 / (A_row[r] * col + inv_row[r])
+            zz = np.divide(1.0, inv, out=inv)
         ok = zz > 0
-        np.minimum.at(depth, (row[r] * w + col)[ok], zz[ok])
+        zz = zz.astype(np.float32)
+        if ok.all():
+            np.minimum.at(depth, index, zz)
+        else:
+            np.minimum.at(depth, index[ok], zz[ok])
 
 
 def _fill_cone(depth, cam_vertices, faces, shape, intr) -> None:
@@ -200,4 +213,4 @@ def _fill_cone(depth, cam_vertices, faces, shape, intr) -> None:
         with np.errstate(divide="ignore", invalid="ignore"):
             t = nv0[k] / nd
         ok = inside & (nd != 0) & (t > 0)
-        np.minimum.at(depth, np.flatnonzero(ok), t[ok])
+        np.minimum.at(depth, np.flatnonzero(ok), t[ok].astype(np.float32))
