@@ -227,7 +227,10 @@ def _pinhole_depth(caster: RayCaster, view: View, shape: tuple[int, int], scale:
         if inside.mean() < SPAN_GATHER_BELOW:
             idx = np.flatnonzero(inside)
             cast = np.full(inside.size, np.inf, dtype=np.float32)
-            cast[idx] = caster.depth_along(view.center, planes[:, idx].T)
+            picked = np.empty((3, len(idx)), dtype=np.float32)
+            for k in range(3):  # three 1-D gathers (a 2-D fancy index along axis 1 is slower)
+                picked[k] = planes[k][idx]
+            cast[idx] = caster.depth_along(view.center, picked.T)
             window[...] = cast.reshape(window.shape)
             return depth
     window[...] = caster.depth_along(view.center, planes.T).reshape(window.shape)
