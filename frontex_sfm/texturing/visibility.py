@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from ..cameras.view import View, cam_to_img, world_to_cam
+from ..cameras.view import View, cam_to_img
 from ..progress import Progress
 from .parallel import thread_map
 from .zbuffer import ZBuffer
@@ -438,7 +438,12 @@ def points_visible(
         uv: (N, 2) pixel coordinates in the photo (NaN behind the camera).
     """
     if uv is None:
-        cam = world_to_cam(view, np.asarray(points, dtype=np.float64).reshape(-1, 3))
+        # world_to_cam's R X + t, with t added column by column (an (N, 3) broadcast runs a
+        # numpy loop of length 3 per point, 3x the product's cost): the same values.
+        cam = np.asarray(points, dtype=np.float64).reshape(-1, 3) @ view.R.T
+        t = view.t
+        for k in range(3):
+            cam[:, k] += t[k]
         z = cam[:, 2]
         uv, _ = cam_to_img(view.camera, cam)
     elif z is None:
@@ -449,9 +454,12 @@ def points_visible(
     visible = np.zeros(len(z), dtype=bool)
     idx = np.flatnonzero(inside)
     if len(idx):
-        col = np.clip((uv[idx, 0] / depth_map.scale[0]).astype(np.int64), 0, w - 1)
-        row = np.clip((uv[idx, 1] / depth_map.scale[1]).astype(np.int64), 0, h - 1)
+        col = (uv[idx, 0] / depth_map.scale[0]).astype(np.int64)
+        np.clip(col, 0, w - 1, out=col)
+        row = (uv[idx, 1] / depth_map.scale[1]).astype(np.int64)
+        np.clip(row, 0, h - 1, out=row)
+        row *= w
+        row += col
         limit = depth_map.reach if slope else depth_map.near
-        near = limit.ravel()[row * w + col]
-        visible[idx] = z[idx] * (1.0 - depth_tolerance) <= near
+        visible[idx] = z[idx] * (1.0 - depth_tolerance) <= limit.ravel()[row]
     return visible, uv
