@@ -288,6 +288,18 @@ class _Chunk:
         self.lo, self.hi = lo, hi
         self.faces, self.normals, self.areas = faces[lo:hi], normals[lo:hi], areas[lo:hi]
         self.geometry = FaceGeometry(vertices, self.faces, self.normals)
+        # Photos merged into this chunk's rows so far: each merges in photo order (merge_in_order).
+        self.merged = 0
+        self.turn = threading.Condition()
+
+    def merge_in_order(self, index: int, merge) -> None:
+        """Run ``merge()`` once photo ``index - 1`` has been merged into this chunk (photos are
+        items in order, so the wait is for an earlier item: it always ends)."""
+        with self.turn:
+            self.turn.wait_for(lambda: self.merged == index)
+            merge()
+            self.merged += 1
+            self.turn.notify_all()
 
 
 def select_views(
@@ -307,9 +319,10 @@ def select_views(
     """The K best photos of every face over all photos (streamed: one photo's scores at a time,
     merged in photo order). Every photo projects the vertices once (ProjectedVertices) and scores
     the faces in fixed chunks of CHUNK_FACES; the (photo, chunk) items run on ``threads`` threads
-    (None: all cores), photo after photo without waiting for a photo's last chunk, and their
-    scores are merged into the K best in item order. The result does not depend on the thread
-    count (every chunk is computed the same way, and merged in the same order)."""
+    (None: all cores), photo after photo without waiting for a photo's last chunk, and each
+    merges its scores into its chunk's rows of the K best, in photo order. The result does not
+    depend on the thread count (every chunk is computed the same way, and merged in the same
+    order)."""
     vertices = np.asarray(vertices, dtype=np.float64)
     faces = np.asarray(faces)
     n_faces = len(faces)
@@ -332,13 +345,14 @@ def select_views(
         s, ppu = score_faces(view, depth_map, vertices, c.faces, c.normals, c.areas, score=score,
                              min_angle_cos=min_angle_cos, depth_tolerance=depth_tolerance,
                              geometry=c.geometry, projected=projected)
-        return index, view, c, s, ppu
+        # Merged on the worker (in photo order per chunk), not on the calling thread.
+        c.merge_in_order(index, lambda: _insert([t[c.lo:c.hi] for t in top_s], [t[c.lo:c.hi] for t in top_v],
+                                                [t[c.lo:c.hi] for t in top_p], index, s, ppu))
+        return index, view
 
     with Progress(len(views), "photos scored", "photo") as bar:
         done = 0
-        for index, view, c, s, ppu in thread_map(score_chunk, items(), threads):
-            _insert([t[c.lo:c.hi] for t in top_s], [t[c.lo:c.hi] for t in top_v],
-                    [t[c.lo:c.hi] for t in top_p], index, s, ppu)
+        for index, view in thread_map(score_chunk, items(), threads):
             done += 1
             if done % len(chunks) == 0:
                 bar.step("  view selection %d/%d: %s", index + 1, len(views), view.name)
