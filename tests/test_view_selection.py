@@ -5,6 +5,7 @@ from __future__ import annotations
 import types
 
 import numpy as np
+import pytest
 
 from frontex_sfm.texturing import view_selection as vs
 from frontex_sfm.cameras.view import make_view
@@ -89,3 +90,23 @@ def test_chunked_scoring_gives_the_candidates_of_the_whole_mesh(monkeypatch):
         got = vs.select_views(views, depth, all_v, all_f, normals, areas, k=3, threads=threads)
         for a, b in ((got.view, whole.view), (got.score, whole.score), (got.pixels_per_unit, whole.pixels_per_unit)):
             assert a.dtype == b.dtype and a.tobytes() == b.tobytes()
+
+
+def test_a_failing_photo_stops_the_scoring_with_its_error_on_any_thread_count(monkeypatch):
+    """A photo whose scoring raises ends select_views with that error, not a hang: the later
+    photos of each chunk wait for it to merge (merges run in photo order on the workers)."""
+    n_faces, n_views = 300, 6
+    real = np.ones(n_faces, dtype=np.float32)
+
+    def fake(view, depth_map, vertices, faces, *args, **kwargs):
+        if view.name == "2":
+            raise ValueError("unreadable photo 2")
+        return real[: len(faces)], real[: len(faces)]
+
+    monkeypatch.setattr(vs, "score_faces", fake)
+    monkeypatch.setattr(vs, "CHUNK_FACES", 64)
+    views = [types.SimpleNamespace(name=str(i)) for i in range(n_views)]
+    for threads in (1, 2, 3):
+        with pytest.raises(ValueError, match="unreadable photo 2"):
+            vs.select_views(views, [None] * n_views, np.zeros((1, 3)), np.zeros((n_faces, 3), int),
+                            np.zeros((n_faces, 3)), np.ones(n_faces), threads=threads)

@@ -290,15 +290,29 @@ class _Chunk:
         self.geometry = FaceGeometry(vertices, self.faces, self.normals)
         # Photos merged into this chunk's rows so far: each merges in photo order (merge_in_order).
         self.merged = 0
+        self.failed = False
         self.turn = threading.Condition()
 
     def merge_in_order(self, index: int, merge) -> None:
         """Run ``merge()`` once photo ``index - 1`` has been merged into this chunk (photos are
-        items in order, so the wait is for an earlier item: it always ends)."""
+        items in order, so the wait is for an earlier item: it always ends, or fails)."""
         with self.turn:
-            self.turn.wait_for(lambda: self.merged == index)
-            merge()
-            self.merged += 1
+            self.turn.wait_for(lambda: self.merged == index or self.failed)
+            if self.failed:
+                raise RuntimeError("view selection: an earlier photo's scoring of this chunk failed")
+            try:
+                merge()
+            except BaseException:
+                self.failed = True
+                raise
+            finally:
+                self.merged += 1
+                self.turn.notify_all()
+
+    def fail(self) -> None:
+        """Release the photos waiting to merge after one whose scoring raised (they raise too)."""
+        with self.turn:
+            self.failed = True
             self.turn.notify_all()
 
 
@@ -342,9 +356,13 @@ def select_views(
 
     def score_chunk(item):
         index, view, depth_map, projected, c = item
-        s, ppu = score_faces(view, depth_map, vertices, c.faces, c.normals, c.areas, score=score,
-                             min_angle_cos=min_angle_cos, depth_tolerance=depth_tolerance,
-                             geometry=c.geometry, projected=projected)
+        try:
+            s, ppu = score_faces(view, depth_map, vertices, c.faces, c.normals, c.areas, score=score,
+                                 min_angle_cos=min_angle_cos, depth_tolerance=depth_tolerance,
+                                 geometry=c.geometry, projected=projected)
+        except BaseException:
+            c.fail()
+            raise
         # Merged on the worker (in photo order per chunk), not on the calling thread.
         c.merge_in_order(index, lambda: _insert([t[c.lo:c.hi] for t in top_s], [t[c.lo:c.hi] for t in top_v],
                                                 [t[c.lo:c.hi] for t in top_p], index, s, ppu))
