@@ -334,14 +334,17 @@ class DepthRenderer:
     with Embree (built on first use).
 
     Measured per 1024 x 768 map (CPU ms on one thread, both paths including the 3x3 minimum and
-    slope, then 9-15 ms, since 5-6 ms for both alike; load 1-2, bench_front.py workspaces): the z-buffer costs about
-    38 ms plus 0.5-0.7 us per face (building 26 faces 35-38, subdivided to 6.7k 56, 27k 67, 106k
-    111; object 112k faces 95), the ray cast 60-85 ms nearly whatever the mesh (about 30 ns per
-    ray that misses, 85-170 ns per ray that hits; 1.3 us per face once for the tree): building
-    61-77, object 75, relief (400k faces, 700k pixels) 99 against 211 rasterised. They break
-    even near 0.07 faces per pixel (CPU); on two threads the cast scales better (embreex releases
-    the GIL in its C loop, the z-buffer is many numpy calls: object 24 maps 1.81 -> 1.04 s wall
-    cast, 2.27 -> 1.40 s rasterised), hence 0.06. The two give the same depths to float32
+    slope; load 1-2, bench_front.py workspaces, before the footprint and the faster spans): the
+    z-buffer costs about 38 ms plus 0.5-0.7 us per face (building 26 faces 35-38, subdivided to
+    6.7k 56, 27k 67, 106k 111; object 112k faces 95), the ray cast 60-85 ms nearly whatever the
+    mesh (about 30 ns per ray that misses, 85-170 ns per ray that hits; 1.3 us per face once for
+    the tree): building 61-77, object 75, relief (400k faces, 700k pixels) 99 against 211
+    rasterised. They break even near 0.07 faces per pixel (CPU); on two threads the cast scales
+    better (embreex releases the GIL in its C loop, the z-buffer is many numpy calls: object 24
+    maps 1.81 -> 1.04 s wall cast, 2.27 -> 1.40 s rasterised), hence 0.06. Since the cast skips
+    the pixels outside the mesh's footprint and the spans cost less (load 6-8, so +-20 %):
+    building 24 rasterised against 56 cast, object 52 cast against 114, relief 85 against 233;
+    the break-even (~0.05 faces per pixel) barely moved. The two give the same depths to float32
     rounding (test_zbuffer.py); which one a photo gets depends only on the mesh and the buffer
     size, never on threads or load.
 
