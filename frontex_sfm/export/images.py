@@ -15,8 +15,18 @@ import numpy as np
 from ..errors import FrontexError
 
 # zlib level 3: on noisy photo atlases higher levels barely shrink the file but cost time
-# (an 8192 x 8192 page is ~200 MB of pixels).
+# (an 8192 x 8192 page is ~200 MB of pixels). With the RLE strategy the level hardly matters.
 PNG_COMPRESSION = 3
+#: libpng's row filter: Paeth on every row instead of libpng's default, which tries all five
+#: filters on each row and keeps the one with the smallest sum (five passes over the pixels).
+#: On the atlas pages of the benchmark scenes Paeth is what that choice mostly lands on anyway:
+#: relief 3072^2: 0.28 -> 0.21 s, 5.92 -> 6.14 MB; building 2090x2217: 0.19 -> 0.15 s, 3.40 ->
+#: 3.40 MB; object 1984^2: 0.14 -> 0.10 s, 3.07 -> 3.08 MB (Up alone would be faster still but
+#: 19-66 % larger). Lossless either way: the same pixels decode.
+PNG_FILTER = cv2.IMWRITE_PNG_FILTER_PAETH
+#: OpenCV's imencode parameters of a PNG page (also preview.png).
+PNG_PARAMS = (cv2.IMWRITE_PNG_COMPRESSION, PNG_COMPRESSION, cv2.IMWRITE_PNG_STRATEGY, cv2.IMWRITE_PNG_STRATEGY_RLE,
+              cv2.IMWRITE_PNG_FILTER, PNG_FILTER)
 
 # Writing GLB, WRL and OBJ of one model encodes the same pages three times; an 8192^2 PNG takes
 # ~10 s. Encoded pages are kept, keyed by a digest of the pixels and the options, up to this
@@ -79,8 +89,7 @@ def _encode(page: np.ndarray, mime: str, ext: str, jpeg_quality: int) -> Encoded
         # Run-length matches after PNG's row filters: on atlas pages (and photos) both faster
         # and smaller than zlib's default strategy (2752^2 relief page: 0.22 s, 4.5 MB against
         # 0.29 s, 4.8 MB at level 3).
-        params = [cv2.IMWRITE_PNG_COMPRESSION, PNG_COMPRESSION, cv2.IMWRITE_PNG_STRATEGY, cv2.IMWRITE_PNG_STRATEGY_RLE]
-        ok, buf = cv2.imencode(".png", bgr, params)
+        ok, buf = cv2.imencode(".png", bgr, list(PNG_PARAMS))
     else:
         quality = int(jpeg_quality)
         if not 1 <= quality <= 100:

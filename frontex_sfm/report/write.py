@@ -9,6 +9,7 @@ import cv2
 import numpy as np
 
 from ..export._files import write_atomic
+from ..export.images import PNG_PARAMS
 from ..progress import StageTimer, log, progress
 from ..texturing.parallel import resolve_threads, thread_map
 from .html import atlas_thumbnail, render_html
@@ -120,7 +121,7 @@ class ReportRenders:
             data = report_data if report_data is not None else mesh.report
             if preview_render is not None:
                 ok, buf = cv2.imencode(".png", np.ascontiguousarray(preview_render.image[:, :, ::-1]),
-                                       [cv2.IMWRITE_PNG_COMPRESSION, 6])
+                                       list(PNG_PARAMS))
                 written.append(write_atomic(folder / PREVIEW_NAME, buf.tobytes()))
         if self.report:
             timing = None
