@@ -26,8 +26,10 @@ from ..synthetic.metrics import psnr
 from ..synthetic.render import MeshCaster, empty_pixel_hits, render_textured, rescaled_view
 from ..texturing.visibility import points_visible
 
-#: Long side of the report's renders, pixels.
-REPORT_LONG_SIDE = 480
+#: Long side of the report's renders, pixels: thumbnails beside their photos (three to a row on
+#: the page), enough to tell a good texture from a misplaced one. 320 rather than 480: 0.44 x
+#: the rays, shading and photo pixels (relief: report renders 0.71 -> 0.33 CPU s).
+REPORT_LONG_SIDE = 320
 #: Sub-samples per pixel side of the report's renders. One: a 2 x 2 box filter would match the
 #: photos' own pixel averaging better (PSNR 2-4 dB higher on the demo) but costs 4x the rays;
 #: point samples are enough to tell a good texture from a misplaced one.
