@@ -3,7 +3,10 @@ own formatting: ``repr(x)`` (the shortest text that reads back as the same float
 and ``'%d' % i``.
 
 orjson turns a whole numpy array into text in C (shortest round-trip digits, as ``repr``; integers
-as ``%d``); bytes.replace then turns its brackets and commas into rows. Where orjson spells a
+as ``%d``), flattened: ``[a,b,c,d,...]``. Every K-th comma, found by numpy, becomes a row end in
+place (a one-byte mark, ``]``, so nothing moves), then bytes.replace turns the commas and the
+marks into the separators (a search for a three-byte ``],[`` between rows would cost 3-4 times
+as much). Where orjson spells a
 number differently from Python (exponents: ``1e-6`` for ``1e-06``, ``0.00001`` for ``1e-05``) the
 row is formatted by Python instead; such rows are rare (coordinates below 1e-4 or from 1e16).
 For ``%.9g`` the nine significant digits are found by numpy (``x * 10**k`` rounded to an integer
@@ -60,7 +63,7 @@ def repr_rows(values: np.ndarray, sep: bytes = b" ", end: bytes = b"\n", prefix:
         return (prefix + end) * len(v) if v.shape[1] == 0 else b""
     a = np.abs(v)
     odd = ((a < 1e-4) & (v != 0)) | (a >= 1e16)  # where repr writes an exponent
-    body = _rows(orjson.dumps(v, option=_NUMPY), sep, end, prefix)
+    body = _rows(v, sep, end, prefix)
     return _python_rows(body, v, odd.any(axis=1), sep, end, prefix, repr)
 
 
@@ -83,7 +86,7 @@ def g9_rows(values: np.ndarray, sep: bytes = b" ", end: bytes = b"\n", prefix: b
     plain &= np.abs(scaled - np.floor(scaled) - 0.5) > 1e-6
     nine = np.where(plain, np.copysign(rounded / _POW10[k], v), 0.0)
     plain &= nine != np.floor(nine)  # integers: %g writes "5", the float text "5.0"
-    body = _rows(orjson.dumps(np.ascontiguousarray(nine), option=_NUMPY), sep, end, prefix)
+    body = _rows(nine, sep, end, prefix)
     return _python_rows(body, v, ~plain.all(axis=1), sep, end, prefix, lambda x: "%.9g" % x)
 
 
@@ -92,7 +95,7 @@ def int_rows(values: np.ndarray, sep: bytes = b" ", end: bytes = b"\n", prefix: 
     v = _matrix(values, np.int64)
     if v.size == 0:
         return (prefix + end) * len(v) if v.shape[1] == 0 else b""
-    return _rows(orjson.dumps(v, option=_NUMPY), sep, end, prefix)
+    return _rows(v, sep, end, prefix)
 
 
 def int_pair_rows(values: np.ndarray, pair_sep: bytes, sep: bytes = b" ", end: bytes = b"\n",
@@ -108,7 +111,7 @@ def int_pair_rows(values: np.ndarray, pair_sep: bytes, sep: bytes = b" ", end: b
     pairs = np.empty((len(v), 2 * v.shape[1]), dtype=np.int64)
     pairs[:, 0::2] = v
     pairs[:, 1::2] = -v
-    return _rows(orjson.dumps(pairs, option=_NUMPY).replace(b",-", pair_sep), sep, end, prefix)
+    return _rows(pairs, sep, end, prefix, pair_sep=pair_sep)
 
 
 def _pairs_slow(v: np.ndarray, pair_sep: bytes, sep: bytes, end: bytes, prefix: bytes) -> bytes:
@@ -130,11 +133,28 @@ def _matrix(values: np.ndarray, dtype) -> np.ndarray:
     return v
 
 
-def _rows(text: bytes, sep: bytes, end: bytes, prefix: bytes) -> bytes:
-    """orjson's ``[[a,b],[c,d]]`` as ``<prefix>a<sep>b<end><prefix>c<sep>d<end>``."""
+def _rows(values: np.ndarray, sep: bytes, end: bytes, prefix: bytes, pair_sep: bytes | None = None) -> bytes:
+    """The (N, K) ``values`` (N, K >= 1) as ``<prefix>a<sep>b<end><prefix>c<sep>d<end>``, from
+    orjson's flat ``[a,b,c,d]`` (module docstring). With ``pair_sep`` the values are pairs
+    ``(i, -i)`` (:func:`int_pair_rows`): each pair's comma becomes ``pair_sep`` and its minus
+    sign goes."""
+    k = values.shape[1]
+    text = bytearray(orjson.dumps(np.ascontiguousarray(values).reshape(-1), option=_NUMPY))
+    chars = np.frombuffer(text, dtype=np.uint8)
+    commas = np.flatnonzero(chars == ord(","))
+    chars[commas[k - 1::k]] = ord("]")  # the commas between rows
+    if pair_sep is not None:
+        chars[commas[0::2]] = ord("[")  # (k even: the first, third, ... comma of every row)
+    del chars  # give the buffer back before the text is cut
+    with memoryview(text) as view:
+        body = bytes(view[1:-1])
+    if pair_sep is not None:
+        body = body.translate(None, b"-").replace(b"[", pair_sep)
+    if len(sep) == 1 and not prefix and len(end) == 1:  # one byte for one: a single pass
+        return body.translate(bytes.maketrans(b",]", sep + end)) + end
     if sep != b",":
-        text = text.replace(b",", sep)  # "],[" becomes "]<sep>[", told apart by its brackets
-    return prefix + text[2:-2].replace(b"]" + sep + b"[", end + prefix) + end
+        body = body.replace(b",", sep)
+    return b"".join((prefix, body.replace(b"]", end + prefix), end))
 
 
 def _python_rows(body: bytes, values: np.ndarray, redo: np.ndarray, sep: bytes, end: bytes, prefix: bytes,
