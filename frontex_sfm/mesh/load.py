@@ -27,7 +27,6 @@ import numpy as np
 from ..errors import InputFileError
 from ..limits import MAX_MESH_FACES
 from .ply import read_binary_ply
-from .wrl import read_wrl
 
 TRIMESH_SUFFIXES = (".ply", ".off", ".stl", ".glb", ".gltf")
 SUFFIXES = (".ply", ".obj", ".off", ".stl", ".glb", ".gltf", ".wrl")
@@ -61,6 +60,8 @@ def load_mesh(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
                              "Check the mesh path.")
     _check_header(path, suffix)
     if suffix == ".wrl":
+        from .wrl import read_wrl  # its tokenizer's regular expressions: compiled only for a .wrl
+
         wrl = read_wrl(path)
         vertices, faces = wrl.vertices, wrl.faces
     elif suffix == ".obj":
