@@ -29,6 +29,7 @@ import numpy as np
 
 from ..errors import FrontexError
 from ..cameras.up import UpChoice, choose_up, rotation_quaternion
+from ..mesh.bounds import bounds
 from ..progress import log
 from ..textured_mesh import TexturedMesh
 from ._common import check_mesh
@@ -108,7 +109,7 @@ def write_glb(mesh: TexturedMesh, path: Path, *, image_format: str = "png", jpeg
     m = check_mesh(mesh)
     if up is None and y_up:
         up = choose_up("z", None)
-    centre = 0.5 * (m.vertices.min(axis=0) + m.vertices.max(axis=0))  # float64
+    centre = 0.5 * np.add(*bounds(m.vertices))  # float64
     offsets = (m.vertices - centre).astype(np.float32)
     uvs = m.uvs.astype(np.float32)
 
@@ -125,9 +126,9 @@ def write_glb(mesh: TexturedMesh, path: Path, *, image_format: str = "png", jpeg
         index_dtype, index_type = ((np.uint16, _UNSIGNED_SHORT) if len(used) <= 65535
                                    else (np.uint32, _UNSIGNED_INT))
         pos_view = buf.add_view(pos.tobytes(), _ARRAY_BUFFER)
+        lo, hi = bounds(pos)
         accessors.append({"bufferView": pos_view, "componentType": _FLOAT, "count": len(used),
-                          "type": "VEC3", "min": [float(x) for x in pos.min(axis=0)],
-                          "max": [float(x) for x in pos.max(axis=0)]})
+                          "type": "VEC3", "min": [float(x) for x in lo], "max": [float(x) for x in hi]})
         uv_view = buf.add_view(np.ascontiguousarray(uvs[used]).tobytes(), _ARRAY_BUFFER)
         accessors.append({"bufferView": uv_view, "componentType": _FLOAT, "count": len(used),
                           "type": "VEC2"})

@@ -22,6 +22,7 @@ import cv2
 import numpy as np
 
 from ..cameras.view import View, make_view
+from ..mesh.bounds import bounds
 from ..synthetic.metrics import psnr
 from ..synthetic.render import MeshCaster, empty_pixel_hits, render_textured, rescaled_view
 from ..texturing.visibility import points_visible
@@ -211,7 +212,7 @@ def overview_view(vertices: np.ndarray, up: np.ndarray, toward: np.ndarray, size
     """
     v = np.asarray(vertices, dtype=np.float64)
     up = np.asarray(up, dtype=np.float64) / np.linalg.norm(up)
-    centre = 0.5 * (v.min(axis=0) + v.max(axis=0))
+    centre = 0.5 * np.add(*bounds(v))
     v = v[::max(1, -(-len(v) // FRAMING_POINTS))]  # framing needs the extent, not every vertex
     radius = max(float(np.linalg.norm(v - centre, axis=1).max()), 1e-9)
     d = np.asarray(toward, dtype=np.float64) - centre
@@ -259,7 +260,7 @@ def best_azimuth(vertices: np.ndarray, faces: np.ndarray, seen: np.ndarray, up: 
         return 0.0
     n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])  # 2 x area x unit normal
     up = np.asarray(up, dtype=np.float64) / np.linalg.norm(up)
-    centre = 0.5 * (v.min(axis=0) + v.max(axis=0))
+    centre = 0.5 * np.add(*bounds(v))
     d = np.asarray(toward, dtype=np.float64) - centre
     d -= (d @ up) * up
     if np.linalg.norm(d) < 1e-12:
