@@ -115,8 +115,7 @@ def check_mesh(vertices: np.ndarray, faces: np.ndarray, source: str = "mesh") ->
     keep &= is_first
     kept = sorted_faces[keep]
     # Edges of the kept faces, each (low, high) from the sorted corners; counted by one sort.
-    edges = np.concatenate([kept[:, [0, 1]], kept[:, [1, 2]], kept[:, [0, 2]]])
-    keys = np.sort(_row_keys(edges, len(vertices)))
+    keys = np.sort(_edge_keys(kept, len(vertices)))
     if keys.dtype.kind == "i":
         starts = np.flatnonzero(np.concatenate([[True], keys[1:] != keys[:-1], [True]]))
         counts = np.diff(starts)
@@ -126,6 +125,17 @@ def check_mesh(vertices: np.ndarray, faces: np.ndarray, source: str = "mesh") ->
     return MeshCheck(keep=keep, nan_faces=int(nan.sum()), degenerate_faces=int(degenerate.sum()),
                      duplicate_faces=int(duplicate.sum()), non_manifold_edges=int((counts > 2).sum()),
                      areas=areas, normals=normals)
+
+
+def _edge_keys(sorted_faces: np.ndarray, n: int) -> np.ndarray:
+    """One sortable key per edge (low, high) of the (F, 3) faces with increasing corners: the
+    keys of :func:`_row_keys` of the (3F, 2) edge rows, made from the corner columns directly
+    (no edge array)."""
+    if float(n) ** 2 < 2.0 ** 62:
+        a, b, c = (sorted_faces[:, k] for k in range(3))
+        return np.concatenate([a * n + b, b * n + c, a * n + c])
+    edges = np.concatenate([sorted_faces[:, [0, 1]], sorted_faces[:, [1, 2]], sorted_faces[:, [0, 2]]])
+    return _row_keys(edges, n)
 
 
 def _row_keys(rows: np.ndarray, n: int) -> np.ndarray:
