@@ -65,19 +65,28 @@ def _median_of_valid(colour: np.ndarray, valid: np.ndarray) -> np.ndarray:
     sorted by an odd-even transposition network of element-wise min/max (invalid entries as
     +inf, last), which for small K is many times faster than a sort along the short axis."""
     K = colour.shape[1]
-    x = np.where(valid[:, :, None], colour, np.inf)
-    if K <= 8:
-        cols = [x[:, k] for k in range(K)]
-        for r in range(K):
-            for k in range(r % 2, K - 1, 2):
-                cols[k], cols[k + 1] = np.minimum(cols[k], cols[k + 1]), np.maximum(cols[k], cols[k + 1])
-        s = np.stack(cols, axis=1)
-    else:
-        s = np.sort(x, axis=1)
     n = valid.sum(axis=1)
-    lo = np.take_along_axis(s, ((n - 1) // 2)[:, None, None], axis=1)[:, 0]
-    hi = np.take_along_axis(s, (n // 2)[:, None, None], axis=1)[:, 0]
-    return (lo + hi) * np.asarray(0.5, dtype=colour.dtype)
+    if K > 8:
+        s = np.sort(np.where(valid[:, :, None], colour, np.inf), axis=1)
+        lo = np.take_along_axis(s, ((n - 1) // 2)[:, None, None], axis=1)[:, 0]
+        hi = np.take_along_axis(s, (n // 2)[:, None, None], axis=1)[:, 0]
+        return (lo + hi) * np.asarray(0.5, dtype=colour.dtype)
+    # Channel-major contiguous columns (T, 3) per candidate: the network's min / max run on
+    # contiguous memory, and the two middle entries are picked by the few values n takes.
+    cols = [np.where(valid[:, k, None], colour[:, k], np.inf) for k in range(K)]
+    for r in range(K):
+        for k in range(r % 2, K - 1, 2):
+            cols[k], cols[k + 1] = np.minimum(cols[k], cols[k + 1]), np.maximum(cols[k], cols[k + 1])
+    lo_index, hi_index = (n - 1) // 2, n // 2
+
+    def pick(index: np.ndarray) -> np.ndarray:
+        values = np.flatnonzero(np.bincount(index, minlength=1)).tolist() or [0]
+        out = cols[max(values[0], 0)].copy()
+        for i in values[1:]:
+            np.copyto(out, cols[i], where=(index == i)[:, None])
+        return out
+
+    return (pick(lo_index) + pick(hi_index)) * np.asarray(0.5, dtype=colour.dtype)
 
 
 def drop_candidates(candidates: ViewCandidates, rejected: np.ndarray) -> tuple[ViewCandidates, np.ndarray]:

@@ -52,6 +52,11 @@ class FaceColours:
         S, K, _ = colour.shape
         valid = np.isfinite(colour[:, :, 0])
         out = np.full((self.n_faces, K, 3), np.nan, dtype=np.float32)
+        if S and bool((self.face[1:] > self.face[:-1]).all()):
+            # One sample per face (dense meshes: only centroids): the mean is the sample itself
+            # (the same float32 values as the sums below), without 4 K passes over all samples.
+            out[self.face] = np.where(valid[:, :, None], colour, np.nan)
+            return out
 
         def column(k: int) -> None:
             n = np.bincount(self.face, weights=valid[:, k], minlength=self.n_faces)

@@ -429,7 +429,15 @@ def put_first(candidates: ViewCandidates, label: np.ndarray) -> ViewCandidates:
     """Candidates reordered so that each face's chosen photo ``label`` (F,) comes first (baking
     paints every texel from its face's first candidate that sees it); the others keep their order."""
     first = candidates.view == label[:, None]
-    order = np.argsort(~first, axis=1, kind="stable")
+    # The stable argsort of ~first along the rows, built directly: a face's candidates are
+    # distinct photos, so a seen face has at most one match, at column p, and its order is
+    # p, 0, ..., p - 1, p + 1, ... (no match: as is). Faces with more (-1 for unseen) are sorted.
+    p = np.argmax(first, axis=1)[:, None]
+    j = np.arange(first.shape[1])[None, :]
+    order = np.where(j == 0, p, np.where(j <= p, j - 1, j))
+    many = np.flatnonzero(first.sum(axis=1) > 1)
+    if len(many):
+        order[many] = np.argsort(~first[many], axis=1, kind="stable")
     take = lambda a: np.take_along_axis(a, order, axis=1)  # noqa: E731
     return ViewCandidates(view=take(candidates.view), score=take(candidates.score),
                           pixels_per_unit=take(candidates.pixels_per_unit))

@@ -24,6 +24,7 @@ highlight) do not bend the curves. Samples near black or white (clipped) are not
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass
 
 import numpy as np
@@ -101,7 +102,13 @@ class ColourCorrection:
 def _knot_interval(x: np.ndarray, knots: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """x (M,) -> knot interval j (M,) and position s (M,) in [0, 1] inside it: the
     linear-interpolation basis has weight 1 - s at knot j and s at knot j + 1."""
-    j = np.clip(np.searchsorted(knots, x, side="right") - 1, 0, len(knots) - 2)
+    # np.clip(np.searchsorted(knots, x, side="right") - 1, 0, len(knots) - 2), by a comparison
+    # per inner knot (a few passes instead of a binary search per element); NaN as searchsorted.
+    j = np.zeros(len(x), dtype=np.int64)
+    for knot in knots[1:-1]:
+        j += x >= knot
+    if len(knots) > 2:
+        j[np.isnan(x)] = len(knots) - 2
     a = (x - knots[j]) / (knots[j + 1] - knots[j])
     return j, np.clip(a, 0.0, 1.0)
 
@@ -213,6 +220,7 @@ def estimate_levelling(colours: FaceColours, candidates: ViewCandidates, n_views
     D = sp.kron(sp.eye(n_views), sp.diags([1.0, -2.0, 1.0], [0, 1, 2], shape=(max(n_knots - 2, 0), n_knots)))
     DtD = (D.T @ D).toarray() if n_knots > 2 else np.zeros((n_unknown, n_unknown))
     identity = np.tile(knots, n_views)
+    debug = log.isEnabledFor(logging.DEBUG)
 
     def solve_channel(c: int):
         """Knot values (n_views n_knots,) of channel c and the residual MAD, or None."""
@@ -230,6 +238,7 @@ def estimate_levelling(colours: FaceColours, candidates: ViewCandidates, n_views
             C[n, np.flatnonzero(used) * n_knots + n] = 1.0 / used.sum()
         weight = np.ones(len(a))
         w = identity.copy()
+        mad = float("nan")
         for it in range(iterations):
             AtA = system.normal_matrix(weight)
             scale = max(np.trace(AtA) / max(free.sum(), 1), 1e-9)  # mean data weight per unknown
@@ -250,10 +259,11 @@ def estimate_levelling(colours: FaceColours, candidates: ViewCandidates, n_views
             kkt = np.block([[M, C.T], [C, np.zeros((n_knots, n_knots))]])
             sol = np.linalg.solve(kkt, np.concatenate([rhs, knots]))
             w = sol[:n_unknown]
-            r = system.residual(w)
-            mad = 1.4826 * np.median(np.abs(r))
-            cauchy = max(2.5 * mad, 2.0)
-            weight = 1.0 / (1.0 + (r / cauchy) ** 2)
+            if it + 1 < iterations or debug:  # the last round's residuals only go to the log
+                r = system.residual(w)
+                mad = 1.4826 * np.median(np.abs(r))
+                cauchy = max(2.5 * mad, 2.0)
+                weight = 1.0 / (1.0 + (r / cauchy) ** 2)
         return w, len(a), mad
 
     # The three channels are independent: solved on threads (large numpy work), stored in order.
@@ -261,5 +271,6 @@ def estimate_levelling(colours: FaceColours, candidates: ViewCandidates, n_views
         if result is not None:
             w, n_pairs, mad = result
             correction.values[:, c, :] = w.reshape(n_views, n_knots)
-            log.debug("levelling channel %d: %d pairs, residual MAD %.2f levels", c, n_pairs, mad)
+            if debug:
+                log.debug("levelling channel %d: %d pairs, residual MAD %.2f levels", c, n_pairs, mad)
     return correction

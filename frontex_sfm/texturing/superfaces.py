@@ -78,18 +78,34 @@ def build_superfaces(patch: np.ndarray, candidates: ViewCandidates, face_colour:
     view = candidates.view
     F, K = view.shape
     n_photos = int(view.max()) + 1 if (view >= 0).any() else 1
-    rows, ks = np.nonzero(view >= 0)
-    key = patch[rows] * n_photos + view[rows, ks]
-    keys, inverse = group_keys(key, n_patch * n_photos)
-    score = np.bincount(inverse, weights=candidates.score[rows, ks].astype(np.float64), minlength=len(keys))
+    # One key per (face, candidate) entry, in the row-major order of the (F, K) arrays (flat, no
+    # gathers); entries without a photo go to one spare key past the rest, which is dropped.
+    spare = n_patch * n_photos
+    key = np.where(view >= 0, patch[:, None] * n_photos + view, spare).ravel()
+    keys, inverse = group_keys(key, spare + 1)
+    n_keys = len(keys) - 1 if len(keys) and keys[-1] == spare else len(keys)
+    keys = keys[:n_keys]
+    score = np.bincount(inverse, weights=candidates.score.ravel(), minlength=n_keys)[:n_keys]
     owner, photo = keys // n_photos, keys % n_photos
     # The K best photos of every patch, best first (ties: lower photo index first).
-    order = np.lexsort((photo, -score, owner))
-    owner_o = owner[order]
-    start = np.searchsorted(owner_o, np.arange(n_patch))
-    rank = np.arange(len(order)) - start[owner_o]
-    keep = rank < K
-    sel, r, o = order[keep], rank[keep], owner_o[keep]
+    if n_patch * n_photos <= 4 * n_keys + 1024:
+        # A table of patches x photos, sorted along its short rows (absent entries last).
+        table = np.full((n_patch, n_photos), np.inf)
+        table[owner, photo] = -score
+        index = np.zeros((n_patch, n_photos), dtype=np.int64)
+        index[owner, photo] = np.arange(n_keys)
+        top = np.argsort(table, axis=1, kind="stable")[:, :K]
+        o = np.repeat(np.arange(n_patch), top.shape[1])
+        r = np.tile(np.arange(top.shape[1]), n_patch)
+        present = np.isfinite(table[o, top.ravel()])
+        o, r, sel = o[present], r[present], index[o, top.ravel()][present]
+    else:
+        order = np.lexsort((photo, -score, owner))
+        owner_o = owner[order]
+        start = np.searchsorted(owner_o, np.arange(n_patch))
+        rank = np.arange(len(order)) - start[owner_o]
+        keep = rank < K
+        sel, r, o = order[keep], rank[keep], owner_o[keep]
     p_view = np.full((n_patch, K), -1, dtype=np.int32)
     p_score = np.zeros((n_patch, K), dtype=np.float32)
     p_view[o, r] = photo[sel]
@@ -97,12 +113,12 @@ def build_superfaces(patch: np.ndarray, candidates: ViewCandidates, face_colour:
     p_view[p_score <= 0] = -1
     colour = None
     if face_colour is not None:
-        c = face_colour.reshape(-1, 3)[rows * K + ks].astype(np.float64)  # (a flat gather: cheaper)
+        c = face_colour.reshape(-1, 3)  # entry f K + k, as key
         known = np.isfinite(c[:, 0])
-        n = np.bincount(inverse, weights=known, minlength=len(keys))
-        mean = np.full((len(keys), 3), np.nan)
+        n = np.bincount(inverse, weights=known, minlength=n_keys)[:n_keys]
+        mean = np.full((n_keys, 3), np.nan)
         for ch in range(3):
-            s = np.bincount(inverse, weights=np.where(known, c[:, ch], 0.0), minlength=len(keys))
+            s = np.bincount(inverse, weights=np.where(known, c[:, ch], 0.0), minlength=n_keys)[:n_keys]
             mean[n > 0, ch] = s[n > 0] / n[n > 0]
         colour = np.full((n_patch, K, 3), np.nan, dtype=np.float32)
         colour[o, r] = mean[sel]
