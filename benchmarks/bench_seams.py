@@ -77,6 +77,9 @@ def run_once(state: dict, threads: int | None):
     from frontex_sfm.config.options import TextureOptions
     from frontex_sfm.texturing import seams as seams_mod
 
+    from frontex_sfm.texturing import adjacency
+
+    adjacency._last.clear()  # as in a fresh process: the seams are the first to ask for the adjacency
     options = TextureOptions(threads=threads)
     wall: dict[str, float] = {}
     cpu: dict[str, float] = {}

@@ -78,6 +78,26 @@ class _Energy:
         self._channels = None if face_colour is None else tuple(
             np.ascontiguousarray(np.asarray(face_colour[:, :, c], dtype=np.float64)).ravel() for c in range(3))
         self.colour_scale = colour_scale
+        self._photo_entries = None
+
+    def photo_column(self, alpha: int) -> np.ndarray:
+        """``column(None, alpha)`` for one photo alpha >= 0, and the faces that have it (sorted)
+        with their flat entries f K + k: from one sort of all entries by photo (made on the first
+        call), instead of K passes over all faces per photo."""
+        if self._photo_entries is None:
+            flat = self.view.ravel()
+            key = flat.astype(np.int16) if flat.max(initial=-1) < 2**15 else flat  # radix sort
+            order = np.argsort(key, kind="stable")  # each photo's entries in face order
+            bounds = np.searchsorted(key[order], np.arange(int(flat.max(initial=-1)) + 2))
+            self._photo_entries = (order, bounds)
+        order, bounds = self._photo_entries
+        out = np.full(len(self.view), -1, dtype=np.int64)
+        if alpha + 1 >= len(bounds):
+            return out, np.zeros(0, np.int64), np.zeros(0, np.int64)
+        entries = order[bounds[alpha]:bounds[alpha + 1]]
+        faces, k = np.divmod(entries, self.K)
+        out[faces] = k
+        return out, faces, entries
 
     def column(self, faces: np.ndarray | None, label) -> np.ndarray:
         """(N,) int64 candidate column k with ``view[f, k] == label`` of faces (N,) (None: all),
@@ -218,7 +238,7 @@ def _expand(energy: _Energy, label: np.ndarray, alpha: int, free: np.ndarray | N
     candidate column of every face's label (energy.column(None, label)) and ``seen_edge`` (E,):
     both faces of the edge seen, if the caller keeps them; ``edge_colour``: the colours the two
     labels of every edge show along it (_EdgeColours, kept up to date with ``label``), if kept."""
-    at_alpha = energy.column(None, alpha)  # candidate column of alpha and of the current photo
+    at_alpha, alpha_faces, alpha_entries = energy.photo_column(alpha)  # candidate column of alpha
     if current is None:
         current = energy.column(None, label)
     var_mask = (at_alpha >= 0) & (label != alpha) & (label >= 0)
@@ -248,7 +268,13 @@ def _expand(energy: _Energy, label: np.ndarray, alpha: int, free: np.ndarray | N
             c_f, c_h = edge_colour.at(edges)
         else:
             c_f, c_h = _label_colours(energy, label, current, f, h)
-        c_a = _mean_known(energy.colour_at(f, at_alpha[f]), energy.colour_at(h, at_alpha[h]))
+        # Every face's colour in alpha (NaN: not a candidate), then gathered at both ends.
+        face_a = []
+        for ch in energy._channels:
+            col = np.full(len(label), np.nan)
+            col[alpha_faces] = ch[alpha_entries]
+            face_a.append(col)
+        c_a = _mean_known(tuple(col[f] for col in face_a), tuple(col[h] for col in face_a))
     else:
         c_f = c_h = c_a = None
     A = energy.smooth_from_colours(edges, lf != lh, c_f, c_h)
@@ -298,10 +324,31 @@ BAND_RINGS = 3  # the face-level pass frees faces this many rings around the pat
 COARSE_MIN_SEAM_SHARE = 0.01
 
 
+def _seam_share(best: np.ndarray, pairs: np.ndarray) -> float:
+    """Share of the edges between seen faces whose two faces have different photos ``best``."""
+    seen_edge = (best[pairs[:, 0]] >= 0) & (best[pairs[:, 1]] >= 0)
+    return float((seen_edge & (best[pairs[:, 0]] != best[pairs[:, 1]])).sum()) / max(int(seen_edge.sum()), 1)
+
+
+def labelling_geometry(vertices: np.ndarray, faces: np.ndarray, best: np.ndarray | None = None,
+                       coarse_min_faces: int = COARSE_MIN_FACES) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """What :func:`graphcut_labels` needs of the mesh alone, so a caller can compute it ahead
+    (on a thread, while the colour samples are read): the shared edges (:func:`shared_edges`)
+    and, where the labelling will run the patch pass for the per-face best photos ``best`` (F,)
+    (None: wherever the mesh is large enough), the patches (superfaces.patch_faces), else None.
+    graphcut_labels decides again from its own candidates and computes the patches if missing."""
+    pairs, length = shared_edges(vertices, faces)
+    patch = None
+    if len(faces) >= coarse_min_faces and (best is None or _seam_share(best, pairs) >= COARSE_MIN_SEAM_SHARE):
+        patch = patch_faces(vertices, faces, pairs, PATCH_FACES)
+    return pairs, length, patch
+
+
 def graphcut_labels(vertices: np.ndarray, faces: np.ndarray, candidates: ViewCandidates, *,
                     seam_cost: float = 2.0, colour_scale: float = 10.0, face_colour: np.ndarray | None = None,
                     max_cycles: int = 2, pairs: np.ndarray | None = None,
-                    edge_length: np.ndarray | None = None, coarse_min_faces: int = COARSE_MIN_FACES) -> np.ndarray:
+                    edge_length: np.ndarray | None = None, coarse_min_faces: int = COARSE_MIN_FACES,
+                    patch: np.ndarray | None = None) -> np.ndarray:
     """The photo of every face by alpha-expansion (module docstring).
 
     On meshes of ``coarse_min_faces`` faces or more, coarse to fine: the same energy is first
@@ -321,6 +368,8 @@ def graphcut_labels(vertices: np.ndarray, faces: np.ndarray, candidates: ViewCan
         max_cycles: at most this many rounds of moves over all photos.
         pairs, edge_length: from :func:`shared_edges` if already computed.
         coarse_min_faces: meshes with fewer faces are cut at face level only.
+        patch: (F,) the patches of superfaces.patch_faces (PATCH_FACES) if already computed
+            (:func:`labelling_geometry`); used only where the patch pass runs.
 
     Returns:
         (F,) int32 photo index per face (-1 for faces no photo sees).
@@ -333,8 +382,7 @@ def graphcut_labels(vertices: np.ndarray, faces: np.ndarray, candidates: ViewCan
     best = candidates.view[:, 0].astype(np.int32).copy()
     e0 = energy.total(best)
     label, free = best, None
-    seen_edge = (best[pairs[:, 0]] >= 0) & (best[pairs[:, 1]] >= 0)
-    seam_share = float((seen_edge & (best[pairs[:, 0]] != best[pairs[:, 1]])).sum()) / max(int(seen_edge.sum()), 1)
+    seam_share = _seam_share(best, pairs)
     if len(faces) >= coarse_min_faces and seam_share < COARSE_MIN_SEAM_SHARE:
         # Large regions already: the face-level moves around the per-face best's own seams.
         free = best < 0
@@ -346,7 +394,8 @@ def graphcut_labels(vertices: np.ndarray, faces: np.ndarray, candidates: ViewCan
         log.debug("graph cut: %.2g%% of the edges between seen faces on a seam of the per-face best: %d of %d "
                   "faces free at face level, no patch pass", 100 * seam_share, int(free.sum()), len(faces))
     elif len(faces) >= coarse_min_faces:
-        patch = patch_faces(vertices, faces, pairs, PATCH_FACES)
+        if patch is None:
+            patch = patch_faces(vertices, faces, pairs, PATCH_FACES)
         coarse = build_superfaces(patch, candidates, face_colour, pairs, edge_px)
         c_energy = _Energy(coarse.candidates, coarse.pairs, coarse.edge_px, coarse.colour, seam_cost, colour_scale)
         c_label = _expansions(c_energy, coarse.candidates.view[:, 0].astype(np.int32), max_cycles)

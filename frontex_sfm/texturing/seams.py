@@ -12,8 +12,9 @@ import numpy as np
 from ..config.options import TextureOptions
 from .consistency import drop_candidates, photo_outliers
 from .face_colours import sample_face_colours
-from .labelling import graphcut_labels, put_first
+from .labelling import graphcut_labels, labelling_geometry, put_first
 from .levelling import estimate_levelling
+from .parallel import in_background
 from ..progress import StageTimer, log
 
 
@@ -28,6 +29,11 @@ def seam_steps(views, depth_maps, vertices, faces, areas, candidates, options: T
     if not need_colours:
         return candidates, None, report
     timer = StageTimer()  # sub-stages, logged (report.json stays byte-identical between runs)
+    geometry = None
+    if options.view_selection == "graphcut":
+        # The labelling's mesh-only work (shared edges, patches) runs on a thread of its own
+        # while the photos are sampled and levelled (the same result on any thread).
+        geometry = in_background(labelling_geometry, vertices, faces, candidates.best, threads=options.threads)
     with timer.stage("colour samples"):
         colours = sample_face_colours(views, depth_maps, vertices, faces, areas, candidates,
                                       depth_tolerance=options.depth_tolerance, threads=options.threads)
@@ -61,8 +67,10 @@ def seam_steps(views, depth_maps, vertices, faces, areas, candidates, options: T
     with timer.stage("labelling"):
         if options.view_selection == "graphcut":
             face_colour = colours.face_means(levelled, threads=options.threads)
+            pairs, edge_length, patch = geometry()
             label = graphcut_labels(vertices, faces, candidates, seam_cost=options.seam_cost,
-                                    colour_scale=options.seam_colour_scale, face_colour=face_colour)
+                                    colour_scale=options.seam_colour_scale, face_colour=face_colour,
+                                    pairs=pairs, edge_length=edge_length, patch=patch)
             report["faces_changed_photo"] = int((label != candidates.best).sum())
             candidates = put_first(candidates, label)
     report["faces_changed_photo_total"] = int((candidates.best != best_before).sum())
