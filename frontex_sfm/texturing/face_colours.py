@@ -115,15 +115,25 @@ def sample_points(vertices: np.ndarray, faces: np.ndarray, candidates: ViewCandi
         seen, level = seen[:: -(-len(seen) // max_samples)], level[:: -(-len(seen) // max_samples)]
     faces_out, points_out, spacing_out = [], [], []
     side = np.sqrt(np.maximum(areas, 0.0))
-    for n in np.unique(level).tolist():
-        sel = seen[level == n]
+    levels = np.flatnonzero(np.bincount(level, minlength=1)).tolist()
+    columns = [np.ascontiguousarray(vertices[:, d]) for d in range(3)]
+    for n in levels:
+        sel = seen[level == n] if len(levels) > 1 else seen
         bary = lattice_barycentrics(n)
-        pts = np.einsum("sk,fkd->fsd", bary, vertices[faces[sel]]).reshape(-1, 3)
+        # sum_k bary[s, k] corner_k, in the order of np.einsum("sk,fkd->fsd") (the same
+        # values), from 1-D gathers of the corners' coordinate columns.
+        pts = np.empty((len(sel), len(bary), 3))
+        corner = [faces[sel, k] for k in range(3)]
+        for d, col in enumerate(columns):
+            c = [col[corner[k]][:, None] for k in range(3)]
+            pts[:, :, d] = bary[:, 0] * c[0] + bary[:, 1] * c[1] + bary[:, 2] * c[2]
         faces_out.append(np.repeat(sel, len(bary)))
-        points_out.append(pts)
+        points_out.append(pts.reshape(-1, 3))
         spacing_out.append(np.repeat(side[sel] / n, len(bary)))
     if not faces_out:
         return np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros(0)
+    if len(faces_out) == 1:  # one level: already face-major
+        return faces_out[0], points_out[0], spacing_out[0]
     face = np.concatenate(faces_out)
     order = np.argsort(face, kind="stable")  # deterministic, face-major
     return face[order], np.concatenate(points_out)[order], np.concatenate(spacing_out)[order]
@@ -156,16 +166,14 @@ def sample_face_colours(views: list[View], depth_maps: list[DepthMap], vertices:
     # World footprint: blur_px reduced pixels of the coarsest candidate; the reduction factor is
     # per photo, so the footprint is set with the largest factor of the run.
     factors = np.array([reduction_factor(v, max_side) for v in views])
-    ppu_min = np.where(cand >= 0, ppu, np.inf).min(axis=1)
+    ppu_min = np.full(len(face), np.inf)  # the smallest over the candidates, column by column
+    for k in range(K):
+        np.minimum(ppu_min, np.where(cand[:, k] >= 0, ppu[:, k], np.inf), out=ppu_min)
     radius = np.maximum(blur_px * factors.max() / np.maximum(ppu_min, 1e-12), 0.5 * spacing)
-    # The (sample, candidate) entries of every photo, by one sort instead of a pass per photo.
     flat = cand.ravel()
-    # (16-bit keys sort by radix: several times faster than a merge sort of 32-bit ones.)
-    order = np.argsort(flat.astype(np.int16) if len(views) < 2**15 else flat, kind="stable")
-    bounds = np.searchsorted(flat[order], np.arange(len(views) + 1))
 
     def sample_photo(v: int):
-        entries = order[bounds[v]:bounds[v + 1]]
+        entries = np.flatnonzero(flat == v)  # the photo's (sample, candidate) entries, on its thread
         if len(entries) == 0:
             return None
         rows, ks = np.divmod(entries, K)
