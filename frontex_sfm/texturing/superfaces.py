@@ -71,6 +71,35 @@ def patch_faces(vertices: np.ndarray, faces: np.ndarray, pairs: np.ndarray, targ
     return patch.astype(np.int64)
 
 
+def rank_photos(owner: np.ndarray, photo: np.ndarray, score: np.ndarray, n_patch: int, n_photos: int, K: int,
+                dense: bool | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The K best photos of every patch, best first (ties: lower photo index first), from the
+    distinct (patch ``owner``, ``photo``) entries (N,) with their ``score`` (N,), sorted by
+    (owner, photo). Returns the patch, rank and entry of each kept one (each (M,)).
+
+    ``dense`` (None: where the patches x photos table is not much larger than the entries): by
+    a stable row sort of that table, else by a lexsort of the entries; both give the same."""
+    n = len(owner)
+    if dense is None:
+        dense = n_patch * n_photos <= 4 * n + 1024
+    if dense:
+        table = np.full((n_patch, n_photos), np.inf)  # absent entries sort last
+        table[owner, photo] = -score
+        index = np.zeros((n_patch, n_photos), dtype=np.int64)
+        index[owner, photo] = np.arange(n)
+        top = np.argsort(table, axis=1, kind="stable")[:, :K].ravel()
+        o = np.repeat(np.arange(n_patch), min(K, n_photos))
+        r = np.tile(np.arange(min(K, n_photos)), n_patch)
+        present = np.isfinite(table[o, top])
+        return o[present], r[present], index[o, top][present]
+    order = np.lexsort((photo, -score, owner))
+    owner_o = owner[order]
+    start = np.searchsorted(owner_o, np.arange(n_patch))
+    rank = np.arange(len(order)) - start[owner_o]
+    keep = rank < K
+    return owner_o[keep], rank[keep], order[keep]
+
+
 def build_superfaces(patch: np.ndarray, candidates: ViewCandidates, face_colour: np.ndarray | None,
                      pairs: np.ndarray, edge_px: np.ndarray) -> SuperFaces:
     """The labelling problem over the patches ``patch`` (F,) of faces (module docstring)."""
@@ -87,25 +116,7 @@ def build_superfaces(patch: np.ndarray, candidates: ViewCandidates, face_colour:
     keys = keys[:n_keys]
     score = np.bincount(inverse, weights=candidates.score.ravel(), minlength=n_keys)[:n_keys]
     owner, photo = keys // n_photos, keys % n_photos
-    # The K best photos of every patch, best first (ties: lower photo index first).
-    if n_patch * n_photos <= 4 * n_keys + 1024:
-        # A table of patches x photos, sorted along its short rows (absent entries last).
-        table = np.full((n_patch, n_photos), np.inf)
-        table[owner, photo] = -score
-        index = np.zeros((n_patch, n_photos), dtype=np.int64)
-        index[owner, photo] = np.arange(n_keys)
-        top = np.argsort(table, axis=1, kind="stable")[:, :K]
-        o = np.repeat(np.arange(n_patch), top.shape[1])
-        r = np.tile(np.arange(top.shape[1]), n_patch)
-        present = np.isfinite(table[o, top.ravel()])
-        o, r, sel = o[present], r[present], index[o, top.ravel()][present]
-    else:
-        order = np.lexsort((photo, -score, owner))
-        owner_o = owner[order]
-        start = np.searchsorted(owner_o, np.arange(n_patch))
-        rank = np.arange(len(order)) - start[owner_o]
-        keep = rank < K
-        sel, r, o = order[keep], rank[keep], owner_o[keep]
+    o, r, sel = rank_photos(owner, photo, score, n_patch, n_photos, K)
     p_view = np.full((n_patch, K), -1, dtype=np.int32)
     p_score = np.zeros((n_patch, K), dtype=np.float32)
     p_view[o, r] = photo[sel]
