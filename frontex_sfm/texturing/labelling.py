@@ -315,6 +315,11 @@ def _expand(energy: _Energy, label: np.ndarray, alpha: int, free: np.ndarray | N
 COARSE_MIN_FACES = 20_000  # from this many faces on, the graph is cut over patches first
 PATCH_FACES = 16  # about this many faces per patch
 BAND_RINGS = 3  # the face-level pass frees faces this many rings around the patch-level seams
+# The face-level pass after a patch pass runs this many cycles of moves (the patch pass, and the
+# band around the per-face best's seams, max_cycles): its start is the patch-level labelling, so
+# a second cycle finds little (measured: relief 601 switches after 32,902, energy 1.6063e5
+# instead of 1.6001e5, 0.15 CPU s less; object 38 faces, 3.3075e4 instead of 3.3057e4).
+BAND_CYCLES = 1
 # The patch pass runs only where the per-face best is speckled: at least this share of the edges
 # between seen faces has two different best photos. Where the best photos already form large
 # regions the patches' start loses to them (measured: 1M-face vase, 0.7 % of edges, patch start
@@ -354,7 +359,8 @@ def graphcut_labels(vertices: np.ndarray, faces: np.ndarray, candidates: ViewCan
     On meshes of ``coarse_min_faces`` faces or more, coarse to fine: the same energy is first
     minimised over patches of about PATCH_FACES faces (superfaces.py), each face takes its
     patch's photo where that photo sees it (else its best photo), and the face-level moves then
-    free only the faces within BAND_RINGS rings of a seam or of such a face. The result's energy
+    free only the faces within BAND_RINGS rings of a seam or of such a face, for BAND_CYCLES
+    cycles. The result's energy
     is never above the per-face best's (the better of the two starts is kept). Where the per-face
     best has seams on less than COARSE_MIN_SEAM_SHARE of the edges, the patch pass is left out
     and the face-level moves free the faces within BAND_RINGS rings of the best's seams.
@@ -381,7 +387,7 @@ def graphcut_labels(vertices: np.ndarray, faces: np.ndarray, candidates: ViewCan
     energy = _Energy(candidates, pairs, edge_px, face_colour, seam_cost, colour_scale)
     best = candidates.view[:, 0].astype(np.int32).copy()
     e0 = energy.total(best)
-    label, free = best, None
+    label, free, band_cycles = best, None, max_cycles
     seam_share = _seam_share(best, pairs)
     if len(faces) >= coarse_min_faces and seam_share < COARSE_MIN_SEAM_SHARE:
         # Large regions already: the face-level moves around the per-face best's own seams.
@@ -406,6 +412,8 @@ def graphcut_labels(vertices: np.ndarray, faces: np.ndarray, candidates: ViewCan
         log.debug("graph cut: start from the patches' photos %.4g, per-face best %.4g", e_start, e0)
         if e_start > e0:
             label = best
+        else:  # the face-level pass refines the patches' labelling
+            band_cycles = min(max_cycles, BAND_CYCLES)
         # Faces near a patch-level seam or not seen by their patch's photo, and their rings.
         free = unseen | (best < 0)
         differ = label[pairs[:, 0]] != label[pairs[:, 1]]
@@ -419,7 +427,7 @@ def graphcut_labels(vertices: np.ndarray, faces: np.ndarray, candidates: ViewCan
         label = _expansions(energy, label, max_cycles)
     else:
         label = _band_expansions(candidates, pairs, edge_px, face_colour, seam_cost, colour_scale, label, free,
-                                 max_cycles)
+                                 band_cycles)
     e = energy.total(label)
     log.info("graph-cut labelling: energy %.4g -> %.4g (per-face best), %d faces changed photo",
              e0, e, int((label != candidates.view[:, 0]).sum()))

@@ -37,6 +37,13 @@ from ..progress import log
 from .view_selection import ViewCandidates
 
 CLIP_LOW, CLIP_HIGH = 3.0, 252.0  # samples outside these levels may be clipped by the camera
+# Samples used for the curves: the unknowns are n_knots per photo and channel, so the budget
+# follows the photo count. Measured on the bench scenes against 100,000 samples: relief (10
+# photos, 30,000) and object (24 photos, about 50,000) curves move by at most 0.15 / 0.23 levels
+# (mean 0.03 / 0.04), a fraction of one output level, held-out PSNR unchanged to 0.01 dB, at a
+# third / two thirds of the time (relief 0.41 -> 0.11 CPU s, object 0.20 -> 0.13).
+SAMPLES_PER_PHOTO = 2_000
+MIN_SAMPLES, MAX_SAMPLES = 30_000, 100_000
 
 
 @dataclass
@@ -195,7 +202,7 @@ def pair_equations(colours: FaceColours, candidates: ViewCandidates, max_samples
 
 def estimate_levelling(colours: FaceColours, candidates: ViewCandidates, n_views: int, *, n_knots: int = 5,
                        smoothness: float = 1.0, ridge: float = 0.05, iterations: int = 4,
-                       max_samples: int = 100_000, threads: int | None = 1) -> ColourCorrection:
+                       max_samples: int | None = None, threads: int | None = 1) -> ColourCorrection:
     """Per-photo, per-channel tone curves from the samples two photos share (module docstring).
 
     Args:
@@ -208,10 +215,14 @@ def estimate_levelling(colours: FaceColours, candidates: ViewCandidates, n_views
         ridge: weight of the pull toward the identity, relative to each unknown's own data
             weight (photos without shared samples stay the identity).
         iterations: reweighting rounds (the first is plain least squares, then Cauchy loss).
+        max_samples: at most this many samples (every m-th of those two photos share); None:
+            SAMPLES_PER_PHOTO per photo, within MIN_SAMPLES and MAX_SAMPLES (module constants).
         threads: channels solved at once (None: all cores); the result does not depend on it.
     """
     knots = np.linspace(0.0, 255.0, n_knots)
     correction = ColourCorrection(knots=knots, values=np.tile(knots, (n_views, 3, 1)))
+    if max_samples is None:
+        max_samples = min(MAX_SAMPLES, max(MIN_SAMPLES, SAMPLES_PER_PHOTO * n_views))
     va, vb, ca, cb = pair_equations(colours, candidates, max_samples)
     if len(va) == 0:
         return correction
