@@ -126,3 +126,31 @@ def test_labelling_geometry_ahead_gives_the_same_labels():
     ahead = graphcut_labels(vertices, faces, cand, face_colour=colour, pairs=pairs, edge_length=length, patch=patch)
     plain = graphcut_labels(vertices, faces, cand, face_colour=colour)
     assert ahead.tobytes() == plain.tobytes()
+
+
+@pytest.mark.parametrize("n", [5, 40, 300])
+def test_entries_of_a_photo_are_the_matches(n):
+    from frontex_sfm.texturing.grouping import entries_of
+
+    values = np.random.default_rng(6).integers(-1, n, 20000).astype(np.int32)
+    find = entries_of(values, n)
+    for v in range(n):
+        np.testing.assert_array_equal(find(v), np.flatnonzero(values == v))
+
+
+def test_outliers_with_one_sample_per_face_are_the_counted_ones():
+    """The one-sample shortcut of photo_outliers against its counting path (the same samples
+    given twice per face: the same shares)."""
+    from frontex_sfm.texturing.consistency import photo_outliers
+
+    rng = np.random.default_rng(7)
+    F = 3000
+    cand = _candidates(rng, F, missing=0.2)
+    colour = rng.normal(120, 5, (F, 4, 3)).astype(np.float32)
+    colour[rng.random((F, 4)) < 0.15] += 80  # transients
+    colour[cand.view < 0] = np.nan
+    face = np.arange(F)
+    one = photo_outliers(FaceColours(face=face, colour=colour, n_faces=F), colour, cand)
+    two = photo_outliers(FaceColours(face=np.repeat(face, 2), colour=np.repeat(colour, 2, 0), n_faces=F),
+                         np.repeat(colour, 2, 0), cand)
+    assert one.any() and np.array_equal(one, two)

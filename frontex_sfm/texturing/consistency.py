@@ -42,16 +42,22 @@ def photo_outliers(colours: FaceColours, levelled: np.ndarray, candidates: ViewC
     out = np.zeros((n_faces, K), dtype=bool)
     if not tested.any():
         return out
-    c = levelled[tested]
-    v = valid[tested]
+    every = bool(tested.all())  # (dense meshes: no copies of all samples)
+    c = levelled if every else levelled[tested]
+    v = valid if every else valid[tested]
     median = _median_of_valid(c, v)  # (T, 3)
     dev = np.abs(c - median[:, None, :])
     off = (np.maximum(np.maximum(dev[:, :, 0], dev[:, :, 1]), dev[:, :, 2]) > threshold) & v  # (T, K)
-    face = colours.face[tested]
-    for k in range(K):
-        n_tested = np.bincount(face, weights=v[:, k], minlength=n_faces)
-        n_off = np.bincount(face, weights=off[:, k], minlength=n_faces)
-        out[:, k] = (n_tested > 0) & (n_off >= min_fraction * np.maximum(n_tested, 1))
+    face = colours.face if every else colours.face[tested]
+    if 0 < min_fraction <= 1 and bool((face[1:] > face[:-1]).all()):
+        # One tested sample per face: off at its only sample is off at all of them (off implies
+        # tested), the counts below without their passes.
+        out[face] = off
+    else:
+        for k in range(K):
+            n_tested = np.bincount(face, weights=v[:, k], minlength=n_faces)
+            n_off = np.bincount(face, weights=off[:, k], minlength=n_faces)
+            out[:, k] = (n_tested > 0) & (n_off >= min_fraction * np.maximum(n_tested, 1))
     # Never leave a face without a photo.
     has = candidates.view >= 0
     left = (has & ~out).sum(axis=1)

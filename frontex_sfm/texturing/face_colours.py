@@ -20,6 +20,7 @@ import numpy as np
 from .. import photos
 from ..cameras.view import View
 from ..progress import Progress, log
+from .grouping import entries_of
 from .parallel import thread_map
 from .sampling import build_pyramid, sample_trilinear
 from .view_selection import ViewCandidates
@@ -170,10 +171,10 @@ def sample_face_colours(views: list[View], depth_maps: list[DepthMap], vertices:
     for k in range(K):
         np.minimum(ppu_min, np.where(cand[:, k] >= 0, ppu[:, k], np.inf), out=ppu_min)
     radius = np.maximum(blur_px * factors.max() / np.maximum(ppu_min, 1e-12), 0.5 * spacing)
-    flat = cand.ravel()
+    entries_of_photo = entries_of(cand.ravel(), len(views))
 
     def sample_photo(v: int):
-        entries = np.flatnonzero(flat == v)  # the photo's (sample, candidate) entries, on its thread
+        entries = entries_of_photo(v)  # the photo's (sample, candidate) entries (few photos: on its thread)
         if len(entries) == 0:
             return None
         rows, ks = np.divmod(entries, K)

@@ -1,7 +1,10 @@
 """Grouping rows by a small non-negative integer key, shared by the levelling (rows of the pair
-equations) and the super-faces (candidate photos of patches)."""
+equations, entries of each photo) the super-faces (candidate photos of patches) and the colour
+samples (entries of each photo)."""
 
 from __future__ import annotations
+
+from typing import Callable
 
 import numpy as np
 
@@ -16,3 +19,18 @@ def group_keys(key: np.ndarray, size: int) -> tuple[np.ndarray, np.ndarray]:
         return np.flatnonzero(present), (np.cumsum(present) - 1)[key]
     keys, inverse = np.unique(key, return_inverse=True)
     return keys, inverse.ravel()
+
+
+FEW_VALUES = 32  # up to this many values, a pass per value; more, one sort up front
+
+
+def entries_of(values: np.ndarray, n: int) -> Callable[[int], np.ndarray]:
+    """For int values (N,) in [-1, n): the function v -> sorted indices where ``values == v``.
+    For few values a comparison per call (calls on threads run in parallel), for many one stable
+    sort up front (a radix sort for 16-bit keys); both give the same indices."""
+    if n <= FEW_VALUES:
+        return lambda v: np.flatnonzero(values == v)
+    key = values.astype(np.int16) if n < 2**15 else values
+    order = np.argsort(key, kind="stable")
+    bounds = np.searchsorted(key[order], np.arange(n + 1))
+    return lambda v: order[bounds[v]:bounds[v + 1]]

@@ -31,7 +31,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from .face_colours import FaceColours
-from .grouping import group_keys
+from .grouping import entries_of, group_keys
 from .parallel import thread_map
 from ..progress import log
 from .view_selection import ViewCandidates
@@ -76,13 +76,10 @@ class ColourCorrection:
         out = colour.copy()
         flat, rows = view.ravel(), colour.reshape(-1, colour.shape[-1])
         levelled = out.reshape(rows.shape)
-        # The entries of every photo by one stable sort of their small photo indices (a radix
-        # sort for 16-bit keys), instead of a pass over all entries per photo.
-        key = flat.astype(np.int16) if len(self.values) < 2**15 else flat
-        order = np.argsort(key, kind="stable")
-        bounds = np.searchsorted(key[order], np.arange(len(self.values) + 1))
+        entries_of_photo = entries_of(flat, len(self.values))
+
         def level(v: int) -> None:
-            entries = order[bounds[v]:bounds[v + 1]]
+            entries = entries_of_photo(v)  # (few photos: found on the photo's own thread)
             if len(entries):
                 levelled[entries] = self.apply(v, rows[entries])
 
