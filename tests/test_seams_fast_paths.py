@@ -154,3 +154,16 @@ def test_outliers_with_one_sample_per_face_are_the_counted_ones():
     two = photo_outliers(FaceColours(face=np.repeat(face, 2), colour=np.repeat(colour, 2, 0), n_faces=F),
                          np.repeat(colour, 2, 0), cand)
     assert one.any() and np.array_equal(one, two)
+
+
+@pytest.mark.parametrize("size", [50, 10**9])
+def test_group_keys_and_unique_are_numpys(size):
+    from frontex_sfm.texturing.grouping import group_keys, unique_sorted
+
+    key = np.random.default_rng(8).integers(0, size, 5000)
+    keys, inverse = group_keys(key, size)
+    want_keys, want_inverse = np.unique(key, return_inverse=True)
+    np.testing.assert_array_equal(keys, want_keys)
+    np.testing.assert_array_equal(inverse, want_inverse.ravel())
+    np.testing.assert_array_equal(unique_sorted(key), want_keys)
+    assert len(unique_sorted(key[:0])) == 0 and len(group_keys(key[:0], size)[0]) == 0

@@ -17,8 +17,24 @@ def group_keys(key: np.ndarray, size: int) -> tuple[np.ndarray, np.ndarray]:
     if size <= 4 * len(key) + 1024:
         present = np.bincount(key, minlength=size) > 0
         return np.flatnonzero(present), (np.cumsum(present) - 1)[key]
-    keys, inverse = np.unique(key, return_inverse=True)
-    return keys, inverse.ravel()
+    # np.unique's values by a sort (numpy 2's hash-based unique of integers is many times slower).
+    order = np.argsort(key, kind="stable")
+    ordered = key[order]
+    new = np.empty(len(key), dtype=bool)
+    new[:1] = True
+    np.not_equal(ordered[1:], ordered[:-1], out=new[1:])
+    inverse = np.empty(len(key), dtype=np.int64)
+    inverse[order] = np.cumsum(new) - 1
+    return ordered[new], inverse
+
+
+def unique_sorted(values: np.ndarray) -> np.ndarray:
+    """``np.unique(values)`` for an int array, by a sort (see :func:`group_keys`)."""
+    ordered = np.sort(values)
+    keep = np.empty(len(ordered), dtype=bool)
+    keep[:1] = True
+    np.not_equal(ordered[1:], ordered[:-1], out=keep[1:])
+    return ordered[keep]
 
 
 FEW_VALUES = 32  # up to this many values, a pass per value; more, one sort up front

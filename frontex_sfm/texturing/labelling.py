@@ -28,6 +28,7 @@ import maxflow
 import numpy as np
 
 from .adjacency import face_adjacency_edges
+from .grouping import unique_sorted
 from .superfaces import build_superfaces, patch_faces
 from ..progress import log
 from .view_selection import ViewCandidates
@@ -227,7 +228,7 @@ class _EdgeColours:
         if n.sum() == 0:
             return np.zeros(0, dtype=np.int64)
         offset = np.repeat(start - np.concatenate([[0], np.cumsum(n)[:-1]]), n)
-        return np.unique(self._edge_of[offset + np.arange(int(n.sum()))])
+        return unique_sorted(self._edge_of[offset + np.arange(int(n.sum()))])
 
 
 def _expand(energy: _Energy, label: np.ndarray, alpha: int, free: np.ndarray | None = None,
@@ -458,7 +459,7 @@ def _band_expansions(candidates: ViewCandidates, pairs: np.ndarray, edge_px: np.
 
 def _expansions(energy: _Energy, label: np.ndarray, max_cycles: int, free: np.ndarray | None = None) -> np.ndarray:
     """Alpha-expansion moves for every photo, repeated until none changes a label (or max_cycles)."""
-    photos = np.unique(energy.view[energy.view >= 0]).tolist()
+    photos = np.flatnonzero(np.bincount(energy.view[energy.view >= 0], minlength=1)).tolist()
     label = label.copy()
     current = energy.column(None, label)
     # Seen faces stay seen (a move only switches seen faces), so the edges between two stay too.
