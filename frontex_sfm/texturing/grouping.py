@@ -18,7 +18,7 @@ def group_keys(key: np.ndarray, size: int) -> tuple[np.ndarray, np.ndarray]:
         present = np.bincount(key, minlength=size) > 0
         return np.flatnonzero(present), (np.cumsum(present) - 1)[key]
     # np.unique's values by a sort (numpy 2's hash-based unique of integers is many times slower).
-    order = np.argsort(key, kind="stable")
+    order = np.argsort(key)  # (any order of equal keys gives the same groups)
     ordered = key[order]
     new = np.empty(len(key), dtype=bool)
     new[:1] = True
