@@ -486,16 +486,34 @@ def _expansions(energy: _Energy, label: np.ndarray, max_cycles: int, free: np.nd
 def put_first(candidates: ViewCandidates, label: np.ndarray) -> ViewCandidates:
     """Candidates reordered so that each face's chosen photo ``label`` (F,) comes first (baking
     paints every texel from its face's first candidate that sees it); the others keep their order."""
-    first = candidates.view == label[:, None]
+    view = candidates.view
+    K = view.shape[1]
     # The stable argsort of ~first along the rows, built directly: a face's candidates are
     # distinct photos, so a seen face has at most one match, at column p, and its order is
-    # p, 0, ..., p - 1, p + 1, ... (no match: as is). Faces with more (-1 for unseen) are sorted.
-    p = np.argmax(first, axis=1)[:, None]
-    j = np.arange(first.shape[1])[None, :]
-    order = np.where(j == 0, p, np.where(j <= p, j - 1, j))
-    many = np.flatnonzero(first.sum(axis=1) > 1)
+    # p, 0, ..., p - 1, p + 1, ... (no match or p = 0: as is, most faces). Faces with more
+    # matches (-1 for unseen) are sorted.
+    p = np.full(len(view), -1, dtype=np.int64)
+    n_match = np.zeros(len(view), dtype=np.int64)
+    for k in range(K - 1, -1, -1):
+        match = view[:, k] == label
+        p[match] = k
+        n_match += match
+    many = np.flatnonzero(n_match > 1)
+    moved = np.flatnonzero(p > 0)
+    moved = moved[n_match[moved] == 1]
+    j = np.arange(K)[None, :]
+    pm = p[moved][:, None]
+    order = np.where(j == 0, pm, np.where(j <= pm, j - 1, j))
     if len(many):
-        order[many] = np.argsort(~first[many], axis=1, kind="stable")
-    take = lambda a: np.take_along_axis(a, order, axis=1)  # noqa: E731
-    return ViewCandidates(view=take(candidates.view), score=take(candidates.score),
+        rows = np.concatenate([moved, many])
+        order = np.concatenate([order, np.argsort(view[many] != label[many, None], axis=1, kind="stable")])
+    else:
+        rows = moved
+
+    def take(a: np.ndarray) -> np.ndarray:
+        out = a.copy()
+        out[rows] = np.take_along_axis(a[rows], order, axis=1)
+        return out
+
+    return ViewCandidates(view=take(view), score=take(candidates.score),
                           pixels_per_unit=take(candidates.pixels_per_unit))
