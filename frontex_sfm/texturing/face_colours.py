@@ -172,21 +172,22 @@ def sample_face_colours(views: list[View], depth_maps: list[DepthMap], vertices:
         np.minimum(ppu_min, np.where(cand[:, k] >= 0, ppu[:, k], np.inf), out=ppu_min)
     radius = np.maximum(blur_px * factors.max() / np.maximum(ppu_min, 1e-12), 0.5 * spacing)
     entries_of_photo = entries_of(cand.ravel(), len(views))
+    ppu_flat, colour_flat = ppu.ravel(), colour.reshape(-1, 3)  # views: entry s K + k
 
     def sample_photo(v: int):
         entries = entries_of_photo(v)  # the photo's (sample, candidate) entries (few photos: on its thread)
         if len(entries) == 0:
             return None
-        rows, ks = np.divmod(entries, K)
+        rows = entries // K
         image = read_reduced(views[v], int(factors[v]))
         if image is None:
             log.debug("face colours: %s cannot be read; skipped", views[v].name)
             return None
         vis, uv = points_visible(views[v], depth_maps[v], points[rows], depth_tolerance)
-        rows, ks, uv = rows[vis], ks[vis], uv[vis]
+        entries, rows, uv = entries[vis], rows[vis], uv[vis]
         pyramid = build_pyramid(image)
-        foot = radius[rows] * ppu[rows, ks] / factors[v]
-        return rows, ks, sample_trilinear(pyramid, uv / factors[v], foot)
+        foot = radius[rows] * ppu_flat[entries] / factors[v]  # (flat gathers: entry s K + k)
+        return entries, sample_trilinear(pyramid, uv / factors[v], foot)
 
     # Photos are read and sampled on threads (decoding and remapping release the GIL), at most
     # a few in memory at once; their samples are stored in photo order.
@@ -194,8 +195,8 @@ def sample_face_colours(views: list[View], depth_maps: list[DepthMap], vertices:
         for v, result in enumerate(thread_map(sample_photo, range(len(views)), threads)):
             n = 0
             if result is not None:
-                rows, ks, values = result
-                colour[rows, ks] = values
-                n = len(rows)
+                entries, values = result
+                colour_flat[entries] = values
+                n = len(entries)
             bar.step("  colour samples %d/%d: %s, %d samples", v + 1, len(views), views[v].name, n)
     return FaceColours(face=face, colour=colour, n_faces=len(faces))
