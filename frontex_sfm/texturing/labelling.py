@@ -28,6 +28,7 @@ import maxflow
 import numpy as np
 
 from .adjacency import face_adjacency_edges
+from .grouping import unique_sorted
 from .superfaces import build_superfaces, patch_faces
 from ..progress import log
 from .view_selection import ViewCandidates
@@ -78,6 +79,26 @@ class _Energy:
         self._channels = None if face_colour is None else tuple(
             np.ascontiguousarray(np.asarray(face_colour[:, :, c], dtype=np.float64)).ravel() for c in range(3))
         self.colour_scale = colour_scale
+        self._photo_entries = None
+
+    def photo_column(self, alpha: int) -> np.ndarray:
+        """``column(None, alpha)`` for one photo alpha >= 0, and the faces that have it (sorted)
+        with their flat entries f K + k: from one sort of all entries by photo (made on the first
+        call), instead of K passes over all faces per photo."""
+        if self._photo_entries is None:
+            flat = self.view.ravel()
+            key = flat.astype(np.int16) if flat.max(initial=-1) < 2**15 else flat  # radix sort
+            order = np.argsort(key, kind="stable")  # each photo's entries in face order
+            bounds = np.searchsorted(key[order], np.arange(int(flat.max(initial=-1)) + 2))
+            self._photo_entries = (order, bounds)
+        order, bounds = self._photo_entries
+        out = np.full(len(self.view), -1, dtype=np.int64)
+        if alpha + 1 >= len(bounds):
+            return out, np.zeros(0, np.int64), np.zeros(0, np.int64)
+        entries = order[bounds[alpha]:bounds[alpha + 1]]
+        faces, k = np.divmod(entries, self.K)
+        out[faces] = k
+        return out, faces, entries
 
     def column(self, faces: np.ndarray | None, label) -> np.ndarray:
         """(N,) int64 candidate column k with ``view[f, k] == label`` of faces (N,) (None: all),
@@ -207,7 +228,7 @@ class _EdgeColours:
         if n.sum() == 0:
             return np.zeros(0, dtype=np.int64)
         offset = np.repeat(start - np.concatenate([[0], np.cumsum(n)[:-1]]), n)
-        return np.unique(self._edge_of[offset + np.arange(int(n.sum()))])
+        return unique_sorted(self._edge_of[offset + np.arange(int(n.sum()))])
 
 
 def _expand(energy: _Energy, label: np.ndarray, alpha: int, free: np.ndarray | None = None,
@@ -218,7 +239,7 @@ def _expand(energy: _Energy, label: np.ndarray, alpha: int, free: np.ndarray | N
     candidate column of every face's label (energy.column(None, label)) and ``seen_edge`` (E,):
     both faces of the edge seen, if the caller keeps them; ``edge_colour``: the colours the two
     labels of every edge show along it (_EdgeColours, kept up to date with ``label``), if kept."""
-    at_alpha = energy.column(None, alpha)  # candidate column of alpha and of the current photo
+    at_alpha, alpha_faces, alpha_entries = energy.photo_column(alpha)  # candidate column of alpha
     if current is None:
         current = energy.column(None, label)
     var_mask = (at_alpha >= 0) & (label != alpha) & (label >= 0)
@@ -248,7 +269,13 @@ def _expand(energy: _Energy, label: np.ndarray, alpha: int, free: np.ndarray | N
             c_f, c_h = edge_colour.at(edges)
         else:
             c_f, c_h = _label_colours(energy, label, current, f, h)
-        c_a = _mean_known(energy.colour_at(f, at_alpha[f]), energy.colour_at(h, at_alpha[h]))
+        # Every face's colour in alpha (NaN: not a candidate), then gathered at both ends.
+        face_a = []
+        for ch in energy._channels:
+            col = np.full(len(label), np.nan)
+            col[alpha_faces] = ch[alpha_entries]
+            face_a.append(col)
+        c_a = _mean_known(tuple(col[f] for col in face_a), tuple(col[h] for col in face_a))
     else:
         c_f = c_h = c_a = None
     A = energy.smooth_from_colours(edges, lf != lh, c_f, c_h)
@@ -289,6 +316,11 @@ def _expand(energy: _Energy, label: np.ndarray, alpha: int, free: np.ndarray | N
 COARSE_MIN_FACES = 20_000  # from this many faces on, the graph is cut over patches first
 PATCH_FACES = 16  # about this many faces per patch
 BAND_RINGS = 3  # the face-level pass frees faces this many rings around the patch-level seams
+# The face-level pass after a patch pass runs this many cycles of moves (the patch pass, and the
+# band around the per-face best's seams, max_cycles): its start is the patch-level labelling, so
+# a second cycle finds little (measured: relief 601 switches after 32,902, energy 1.6063e5
+# instead of 1.6001e5, 0.15 CPU s less; object 38 faces, 3.3075e4 instead of 3.3057e4).
+BAND_CYCLES = 1
 # The patch pass runs only where the per-face best is speckled: at least this share of the edges
 # between seen faces has two different best photos. Where the best photos already form large
 # regions the patches' start loses to them (measured: 1M-face vase, 0.7 % of edges, patch start
@@ -298,16 +330,38 @@ BAND_RINGS = 3  # the face-level pass frees faces this many rings around the pat
 COARSE_MIN_SEAM_SHARE = 0.01
 
 
+def _seam_share(best: np.ndarray, pairs: np.ndarray) -> float:
+    """Share of the edges between seen faces whose two faces have different photos ``best``."""
+    seen_edge = (best[pairs[:, 0]] >= 0) & (best[pairs[:, 1]] >= 0)
+    return float((seen_edge & (best[pairs[:, 0]] != best[pairs[:, 1]])).sum()) / max(int(seen_edge.sum()), 1)
+
+
+def labelling_geometry(vertices: np.ndarray, faces: np.ndarray, best: np.ndarray | None = None,
+                       coarse_min_faces: int = COARSE_MIN_FACES) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """What :func:`graphcut_labels` needs of the mesh alone, so a caller can compute it ahead
+    (on a thread, while the colour samples are read): the shared edges (:func:`shared_edges`)
+    and, where the labelling will run the patch pass for the per-face best photos ``best`` (F,)
+    (None: wherever the mesh is large enough), the patches (superfaces.patch_faces), else None.
+    graphcut_labels decides again from its own candidates and computes the patches if missing."""
+    pairs, length = shared_edges(vertices, faces)
+    patch = None
+    if len(faces) >= coarse_min_faces and (best is None or _seam_share(best, pairs) >= COARSE_MIN_SEAM_SHARE):
+        patch = patch_faces(vertices, faces, pairs, PATCH_FACES)
+    return pairs, length, patch
+
+
 def graphcut_labels(vertices: np.ndarray, faces: np.ndarray, candidates: ViewCandidates, *,
                     seam_cost: float = 2.0, colour_scale: float = 10.0, face_colour: np.ndarray | None = None,
                     max_cycles: int = 2, pairs: np.ndarray | None = None,
-                    edge_length: np.ndarray | None = None, coarse_min_faces: int = COARSE_MIN_FACES) -> np.ndarray:
+                    edge_length: np.ndarray | None = None, coarse_min_faces: int = COARSE_MIN_FACES,
+                    patch: np.ndarray | None = None) -> np.ndarray:
     """The photo of every face by alpha-expansion (module docstring).
 
     On meshes of ``coarse_min_faces`` faces or more, coarse to fine: the same energy is first
     minimised over patches of about PATCH_FACES faces (superfaces.py), each face takes its
     patch's photo where that photo sees it (else its best photo), and the face-level moves then
-    free only the faces within BAND_RINGS rings of a seam or of such a face. The result's energy
+    free only the faces within BAND_RINGS rings of a seam or of such a face, for BAND_CYCLES
+    cycles. The result's energy
     is never above the per-face best's (the better of the two starts is kept). Where the per-face
     best has seams on less than COARSE_MIN_SEAM_SHARE of the edges, the patch pass is left out
     and the face-level moves free the faces within BAND_RINGS rings of the best's seams.
@@ -321,6 +375,8 @@ def graphcut_labels(vertices: np.ndarray, faces: np.ndarray, candidates: ViewCan
         max_cycles: at most this many rounds of moves over all photos.
         pairs, edge_length: from :func:`shared_edges` if already computed.
         coarse_min_faces: meshes with fewer faces are cut at face level only.
+        patch: (F,) the patches of superfaces.patch_faces (PATCH_FACES) if already computed
+            (:func:`labelling_geometry`); used only where the patch pass runs.
 
     Returns:
         (F,) int32 photo index per face (-1 for faces no photo sees).
@@ -332,9 +388,8 @@ def graphcut_labels(vertices: np.ndarray, faces: np.ndarray, candidates: ViewCan
     energy = _Energy(candidates, pairs, edge_px, face_colour, seam_cost, colour_scale)
     best = candidates.view[:, 0].astype(np.int32).copy()
     e0 = energy.total(best)
-    label, free = best, None
-    seen_edge = (best[pairs[:, 0]] >= 0) & (best[pairs[:, 1]] >= 0)
-    seam_share = float((seen_edge & (best[pairs[:, 0]] != best[pairs[:, 1]])).sum()) / max(int(seen_edge.sum()), 1)
+    label, free, band_cycles = best, None, max_cycles
+    seam_share = _seam_share(best, pairs)
     if len(faces) >= coarse_min_faces and seam_share < COARSE_MIN_SEAM_SHARE:
         # Large regions already: the face-level moves around the per-face best's own seams.
         free = best < 0
@@ -346,7 +401,8 @@ def graphcut_labels(vertices: np.ndarray, faces: np.ndarray, candidates: ViewCan
         log.debug("graph cut: %.2g%% of the edges between seen faces on a seam of the per-face best: %d of %d "
                   "faces free at face level, no patch pass", 100 * seam_share, int(free.sum()), len(faces))
     elif len(faces) >= coarse_min_faces:
-        patch = patch_faces(vertices, faces, pairs, PATCH_FACES)
+        if patch is None:
+            patch = patch_faces(vertices, faces, pairs, PATCH_FACES)
         coarse = build_superfaces(patch, candidates, face_colour, pairs, edge_px)
         c_energy = _Energy(coarse.candidates, coarse.pairs, coarse.edge_px, coarse.colour, seam_cost, colour_scale)
         c_label = _expansions(c_energy, coarse.candidates.view[:, 0].astype(np.int32), max_cycles)
@@ -357,6 +413,8 @@ def graphcut_labels(vertices: np.ndarray, faces: np.ndarray, candidates: ViewCan
         log.debug("graph cut: start from the patches' photos %.4g, per-face best %.4g", e_start, e0)
         if e_start > e0:
             label = best
+        else:  # the face-level pass refines the patches' labelling
+            band_cycles = min(max_cycles, BAND_CYCLES)
         # Faces near a patch-level seam or not seen by their patch's photo, and their rings.
         free = unseen | (best < 0)
         differ = label[pairs[:, 0]] != label[pairs[:, 1]]
@@ -370,7 +428,7 @@ def graphcut_labels(vertices: np.ndarray, faces: np.ndarray, candidates: ViewCan
         label = _expansions(energy, label, max_cycles)
     else:
         label = _band_expansions(candidates, pairs, edge_px, face_colour, seam_cost, colour_scale, label, free,
-                                 max_cycles)
+                                 band_cycles)
     e = energy.total(label)
     log.info("graph-cut labelling: energy %.4g -> %.4g (per-face best), %d faces changed photo",
              e0, e, int((label != candidates.view[:, 0]).sum()))
@@ -401,7 +459,7 @@ def _band_expansions(candidates: ViewCandidates, pairs: np.ndarray, edge_px: np.
 
 def _expansions(energy: _Energy, label: np.ndarray, max_cycles: int, free: np.ndarray | None = None) -> np.ndarray:
     """Alpha-expansion moves for every photo, repeated until none changes a label (or max_cycles)."""
-    photos = np.unique(energy.view[energy.view >= 0]).tolist()
+    photos = np.flatnonzero(np.bincount(energy.view[energy.view >= 0], minlength=1)).tolist()
     label = label.copy()
     current = energy.column(None, label)
     # Seen faces stay seen (a move only switches seen faces), so the edges between two stay too.
@@ -428,8 +486,34 @@ def _expansions(energy: _Energy, label: np.ndarray, max_cycles: int, free: np.nd
 def put_first(candidates: ViewCandidates, label: np.ndarray) -> ViewCandidates:
     """Candidates reordered so that each face's chosen photo ``label`` (F,) comes first (baking
     paints every texel from its face's first candidate that sees it); the others keep their order."""
-    first = candidates.view == label[:, None]
-    order = np.argsort(~first, axis=1, kind="stable")
-    take = lambda a: np.take_along_axis(a, order, axis=1)  # noqa: E731
-    return ViewCandidates(view=take(candidates.view), score=take(candidates.score),
+    view = candidates.view
+    K = view.shape[1]
+    # The stable argsort of ~first along the rows, built directly: a face's candidates are
+    # distinct photos, so a seen face has at most one match, at column p, and its order is
+    # p, 0, ..., p - 1, p + 1, ... (no match or p = 0: as is, most faces). Faces with more
+    # matches (-1 for unseen) are sorted.
+    p = np.full(len(view), -1, dtype=np.int64)
+    n_match = np.zeros(len(view), dtype=np.int64)
+    for k in range(K - 1, -1, -1):
+        match = view[:, k] == label
+        p[match] = k
+        n_match += match
+    many = np.flatnonzero(n_match > 1)
+    moved = np.flatnonzero(p > 0)
+    moved = moved[n_match[moved] == 1]
+    j = np.arange(K)[None, :]
+    pm = p[moved][:, None]
+    order = np.where(j == 0, pm, np.where(j <= pm, j - 1, j))
+    if len(many):
+        rows = np.concatenate([moved, many])
+        order = np.concatenate([order, np.argsort(view[many] != label[many, None], axis=1, kind="stable")])
+    else:
+        rows = moved
+
+    def take(a: np.ndarray) -> np.ndarray:
+        out = a.copy()
+        out[rows] = np.take_along_axis(a[rows], order, axis=1)
+        return out
+
+    return ViewCandidates(view=take(view), score=take(candidates.score),
                           pixels_per_unit=take(candidates.pixels_per_unit))

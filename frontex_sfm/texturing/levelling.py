@@ -24,18 +24,26 @@ highlight) do not bend the curves. Samples near black or white (clipped) are not
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
 
 from .face_colours import FaceColours
-from .grouping import group_keys
+from .grouping import entries_of, group_keys
 from .parallel import thread_map
 from ..progress import log
 from .view_selection import ViewCandidates
 
 CLIP_LOW, CLIP_HIGH = 3.0, 252.0  # samples outside these levels may be clipped by the camera
+# Samples used for the curves: the unknowns are n_knots per photo and channel, so the budget
+# follows the photo count. Measured on the bench scenes against 100,000 samples: relief (10
+# photos, 30,000) and object (24 photos, about 50,000) curves move by at most 0.15 / 0.23 levels
+# (mean 0.03 / 0.04), a fraction of one output level, held-out PSNR unchanged to 0.01 dB, at a
+# third / two thirds of the time (relief 0.41 -> 0.11 CPU s, object 0.20 -> 0.13).
+SAMPLES_PER_PHOTO = 2_000
+MIN_SAMPLES, MAX_SAMPLES = 30_000, 100_000
 
 
 @dataclass
@@ -68,13 +76,10 @@ class ColourCorrection:
         out = colour.copy()
         flat, rows = view.ravel(), colour.reshape(-1, colour.shape[-1])
         levelled = out.reshape(rows.shape)
-        # The entries of every photo by one stable sort of their small photo indices (a radix
-        # sort for 16-bit keys), instead of a pass over all entries per photo.
-        key = flat.astype(np.int16) if len(self.values) < 2**15 else flat
-        order = np.argsort(key, kind="stable")
-        bounds = np.searchsorted(key[order], np.arange(len(self.values) + 1))
+        entries_of_photo = entries_of(flat, len(self.values))
+
         def level(v: int) -> None:
-            entries = order[bounds[v]:bounds[v + 1]]
+            entries = entries_of_photo(v)  # (few photos: found on the photo's own thread)
             if len(entries):
                 levelled[entries] = self.apply(v, rows[entries])
 
@@ -101,7 +106,13 @@ class ColourCorrection:
 def _knot_interval(x: np.ndarray, knots: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """x (M,) -> knot interval j (M,) and position s (M,) in [0, 1] inside it: the
     linear-interpolation basis has weight 1 - s at knot j and s at knot j + 1."""
-    j = np.clip(np.searchsorted(knots, x, side="right") - 1, 0, len(knots) - 2)
+    # np.clip(np.searchsorted(knots, x, side="right") - 1, 0, len(knots) - 2), by a comparison
+    # per inner knot (a few passes instead of a binary search per element); NaN as searchsorted.
+    j = np.zeros(len(x), dtype=np.int64)
+    for knot in knots[1:-1]:
+        j += x >= knot
+    if len(knots) > 2:
+        j[np.isnan(x)] = len(knots) - 2
     a = (x - knots[j]) / (knots[j + 1] - knots[j])
     return j, np.clip(a, 0.0, 1.0)
 
@@ -188,7 +199,7 @@ def pair_equations(colours: FaceColours, candidates: ViewCandidates, max_samples
 
 def estimate_levelling(colours: FaceColours, candidates: ViewCandidates, n_views: int, *, n_knots: int = 5,
                        smoothness: float = 1.0, ridge: float = 0.05, iterations: int = 4,
-                       max_samples: int = 100_000, threads: int | None = 1) -> ColourCorrection:
+                       max_samples: int | None = None, threads: int | None = 1) -> ColourCorrection:
     """Per-photo, per-channel tone curves from the samples two photos share (module docstring).
 
     Args:
@@ -201,10 +212,14 @@ def estimate_levelling(colours: FaceColours, candidates: ViewCandidates, n_views
         ridge: weight of the pull toward the identity, relative to each unknown's own data
             weight (photos without shared samples stay the identity).
         iterations: reweighting rounds (the first is plain least squares, then Cauchy loss).
+        max_samples: at most this many samples (every m-th of those two photos share); None:
+            SAMPLES_PER_PHOTO per photo, within MIN_SAMPLES and MAX_SAMPLES (module constants).
         threads: channels solved at once (None: all cores); the result does not depend on it.
     """
     knots = np.linspace(0.0, 255.0, n_knots)
     correction = ColourCorrection(knots=knots, values=np.tile(knots, (n_views, 3, 1)))
+    if max_samples is None:
+        max_samples = min(MAX_SAMPLES, max(MIN_SAMPLES, SAMPLES_PER_PHOTO * n_views))
     va, vb, ca, cb = pair_equations(colours, candidates, max_samples)
     if len(va) == 0:
         return correction
@@ -213,6 +228,7 @@ def estimate_levelling(colours: FaceColours, candidates: ViewCandidates, n_views
     D = sp.kron(sp.eye(n_views), sp.diags([1.0, -2.0, 1.0], [0, 1, 2], shape=(max(n_knots - 2, 0), n_knots)))
     DtD = (D.T @ D).toarray() if n_knots > 2 else np.zeros((n_unknown, n_unknown))
     identity = np.tile(knots, n_views)
+    debug = log.isEnabledFor(logging.DEBUG)
 
     def solve_channel(c: int):
         """Knot values (n_views n_knots,) of channel c and the residual MAD, or None."""
@@ -230,6 +246,7 @@ def estimate_levelling(colours: FaceColours, candidates: ViewCandidates, n_views
             C[n, np.flatnonzero(used) * n_knots + n] = 1.0 / used.sum()
         weight = np.ones(len(a))
         w = identity.copy()
+        mad = float("nan")
         for it in range(iterations):
             AtA = system.normal_matrix(weight)
             scale = max(np.trace(AtA) / max(free.sum(), 1), 1e-9)  # mean data weight per unknown
@@ -250,10 +267,11 @@ def estimate_levelling(colours: FaceColours, candidates: ViewCandidates, n_views
             kkt = np.block([[M, C.T], [C, np.zeros((n_knots, n_knots))]])
             sol = np.linalg.solve(kkt, np.concatenate([rhs, knots]))
             w = sol[:n_unknown]
-            r = system.residual(w)
-            mad = 1.4826 * np.median(np.abs(r))
-            cauchy = max(2.5 * mad, 2.0)
-            weight = 1.0 / (1.0 + (r / cauchy) ** 2)
+            if it + 1 < iterations or debug:  # the last round's residuals only go to the log
+                r = system.residual(w)
+                mad = 1.4826 * np.median(np.abs(r))
+                cauchy = max(2.5 * mad, 2.0)
+                weight = 1.0 / (1.0 + (r / cauchy) ** 2)
         return w, len(a), mad
 
     # The three channels are independent: solved on threads (large numpy work), stored in order.
@@ -261,5 +279,6 @@ def estimate_levelling(colours: FaceColours, candidates: ViewCandidates, n_views
         if result is not None:
             w, n_pairs, mad = result
             correction.values[:, c, :] = w.reshape(n_views, n_knots)
-            log.debug("levelling channel %d: %d pairs, residual MAD %.2f levels", c, n_pairs, mad)
+            if debug:
+                log.debug("levelling channel %d: %d pairs, residual MAD %.2f levels", c, n_pairs, mad)
     return correction
