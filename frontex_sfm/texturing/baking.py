@@ -534,14 +534,17 @@ class _Baker:
         self.images: list[np.ndarray] = []  # per page (H, W, 3) uint8, painted by the threads
         self.colours: list[np.ndarray] | None = None  # per page (N, 3) float32 (seam blending only)
         self._edges: dict[int, np.ndarray] = {}
+        self.best_maps: list[dict[int, tuple]] = []  # per page: photo -> (u, v, footprint) of its clean best texels
         self.photo_seconds: dict[int, tuple[float, float]] = {}  # photo -> (decode, pyramid) seconds
 
     # ------------------------------------------------------------------ visibility pass
-    def _depth_test(self, v: int, rank: int, maps: _PhotoMaps, get, px, py, face=None):
-        """(seen, seen away from a silhouette) (m,) bool of texels (px, py) in photo v."""
+    def _depth_test(self, v: int, rank: int, maps: _PhotoMaps, get, px, py, face=None, footprint: bool = False):
+        """(seen, seen away from a silhouette) (m,) bool of texels (px, py) in photo v; with
+        ``footprint`` also their (u, v, footprint) in photo v (float32 (m,) each, see
+        :meth:`_PhotoMaps.project`), which the painting pass then reuses."""
         view, dm = self.views[v], self.depth_maps[v]
         h, w = dm.depth.shape
-        u, vv, z, _ = maps.project(get, px, py, face=face)
+        u, vv, z, foot = maps.project(get, px, py, footprint=footprint, face=face)
         with np.errstate(invalid="ignore"):
             inside = (z > 0) & (u >= 0) & (u < view.width) & (vv >= 0) & (vv < view.height)
             ci = (u * np.float32(1.0 / dm.scale[0])).astype(np.int32)
@@ -551,6 +554,8 @@ class _Baker:
         cell = cj * np.int32(w) + ci
         seen = inside & (z * np.float32(1.0 - self.depth_tolerance) <= self._near[v][cell])
         clean = seen & (self._edges[v][cell] > get("margin"))
+        if footprint:
+            return seen, clean, (u, vv, foot)
         return seen, clean
 
     def _margin(self, v: int, rank: int, faces: np.ndarray) -> np.ndarray:
@@ -570,14 +575,18 @@ class _Baker:
             self._near[v] = self.depth_maps[v].reach.ravel()
 
     def test_best(self, v: int) -> list[tuple[np.ndarray, np.ndarray]]:
-        """Rank 0: the texels whose face's best photo is v, per page: (seen, clean) (n,) bool."""
+        """Rank 0: the texels whose face's best photo is v, per page: (seen, clean) (n,) bool.
+        The photo coordinates and footprints of the clean ones (the texels photo v will paint)
+        are kept for the painting pass (``self.best_maps[p][v]``: (u, v, footprint) in the
+        order of the texels)."""
         self._prepare_photo(v)
         out = []
-        for page in self.pages:
+        for p, page in enumerate(self.pages):
             ts, fs = page.best_slice(v)
             n = ts.stop - ts.start
             seen = np.zeros(n, dtype=bool)
             clean = np.zeros(n, dtype=bool)
+            kept = []
             if n:
                 faces = page.faces[fs]
                 maps = _PhotoMaps(self.views[v], self, faces, {"margin": self._margin(v, 0, faces)})
@@ -585,7 +594,11 @@ class _Baker:
                     get = maps.expander(part, fsl)
                     t = slice(ts.start + sl.start, ts.start + sl.stop)
                     face = page.face[t] if not maps.pinhole else None
-                    seen[sl], clean[sl] = self._depth_test(v, 0, maps, get, page.px[t], page.py[t], face)
+                    seen[sl], clean[sl], uvf = self._depth_test(v, 0, maps, get, page.px[t], page.py[t], face,
+                                                                footprint=True)
+                    mine = np.flatnonzero(clean[sl])
+                    kept.append(uvf if len(mine) == sl.stop - sl.start else tuple(a[mine] for a in uvf))
+            self.best_maps[p][v] = tuple(np.concatenate(parts) for parts in zip(*kept)) if kept else None
             out.append((seen, clean))
         return out
 
@@ -619,6 +632,7 @@ class _Baker:
         view_of = [np.full(len(p.lin), -1, dtype=np.int16) for p in self.pages]
         seen_any = [np.zeros(len(p.lin), dtype=bool) for p in self.pages]
         extra: list[dict[int, list[np.ndarray]]] = [{} for _ in self.pages]
+        self.best_maps = [{} for _ in self.pages]
         photos = [v for v in range(n_views) if any(p.texel_start[v + 2] > p.texel_start[v + 1] for p in self.pages)]
         for v, result in zip(photos, thread_map(self.test_best, photos, threads)):
             for p, (seen, clean) in enumerate(result):
@@ -714,20 +728,14 @@ class _Baker:
             view_of = self.view_of[p]
             ts, fs = page.best_slice(v)
             idx_parts, colour_parts = [], []
-            if ts.stop > ts.start:
-                maps = _PhotoMaps(view, self, page.faces[fs])
-                for sl, fsl, part in _face_chunks(page.counts[fs]):
-                    t = slice(ts.start + sl.start, ts.start + sl.stop)
-                    mine = np.flatnonzero(view_of[t] == v)
-                    if len(mine) == 0:
-                        continue
-                    face = page.face[t] if not maps.pinhole else None
-                    u, vv, _, foot = maps.project(maps.expander(part, fsl), page.px[t], page.py[t],
-                                                  footprint=True, face=face)
-                    if len(mine) < t.stop - t.start:
-                        u, vv, foot = u[mine], vv[mine], foot[mine]
-                    idx_parts.append(mine + t.start)
-                    colour_parts.append(self._colours(v, pyramid, u, vv, foot, lut))
+            kept = self.best_maps[p].pop(v, None)
+            if kept is not None and len(kept[0]):
+                # The texels photo v paints in its best slice: those the visibility pass found
+                # clean, with their photo coordinates and footprints from that pass.
+                mine = np.flatnonzero(view_of[ts] == v) + ts.start
+                for sl in _chunks(len(mine)):
+                    idx_parts.append(mine[sl])
+                    colour_parts.append(self._colours(v, pyramid, kept[0][sl], kept[1][sl], kept[2][sl], lut))
             extra = self.extra[p].get(v)
             if extra is not None and len(extra):
                 maps = _PhotoMaps(view, self, np.unique(page.face[extra]))
