@@ -33,6 +33,9 @@ from .adjacency import face_adjacency
 
 PACKING_EFFICIENCY = 0.6  # fraction of a page charts fill, for sizing; measured 0.6-0.8
 UNSEEN_SCALE = 0.125  # faces no photo sees get charts at 1/8 of the texel density (1/64 of the texels)
+SMALL_CHART_FACES = 16  # proto-charts of at most this many faces are merged into a neighbour ...
+MERGE_COS = 0.8  # ... when each of their faces is within 37 degrees of its mean normal
+MERGE_PASSES = 2
 
 
 @dataclass
@@ -163,8 +166,59 @@ def _direction_bins() -> np.ndarray:
 def proto_charts(faces: np.ndarray, normals: np.ndarray, label: np.ndarray) -> np.ndarray:
     """(F,) int64 chart of connected faces with the same photo ``label`` (F,) and normal
     direction bin (normals (F, 3)): the charts of front_planes, and the groups that share one
-    texel density (density.py)."""
-    return _connected_charts(faces, (label.astype(np.int64) + 1) * 32 + _direction_bin(normals))
+    texel density (density.py). Small charts (at most SMALL_CHART_FACES faces; a curved surface
+    leaves many of one or two faces along the bins' borders) are merged into the neighbouring
+    chart of the same photo they share the most edges with, where every face's normal is within
+    MERGE_COS of that chart's mean normal (:func:`_merge_small_charts`)."""
+    pairs = face_adjacency(faces)
+    pairs = pairs[label[pairs[:, 0]] == label[pairs[:, 1]]]
+    chart = _connected_charts(faces, (label.astype(np.int64) + 1) * 32 + _direction_bin(normals), pairs)
+    for _ in range(MERGE_PASSES):
+        chart, merged = _merge_small_charts(normals, chart, pairs)
+        if not merged:
+            break
+    return chart
+
+
+def _merge_small_charts(normals: np.ndarray, chart: np.ndarray, pairs: np.ndarray) -> tuple[np.ndarray, int]:
+    """One pass of the small-chart merge of :func:`proto_charts` over the face ``pairs`` (E, 2)
+    that share an edge and a photo: (F,) charts renumbered 0.. in order of their first face, and
+    the number of charts merged. A small chart goes into a chart that is not small, so one pass
+    never chains merges; the second pass takes the small charts whose neighbours were small."""
+    n_charts = int(chart.max()) + 1
+    size = np.bincount(chart, minlength=n_charts)
+    small = size <= SMALL_CHART_FACES
+    a, b = chart[pairs[:, 0]], chart[pairs[:, 1]]
+    # Both directions of each pair: (small chart, chart that is not small).
+    src = np.concatenate([a, b])
+    dst = np.concatenate([b, a])
+    keep = small[src] & ~small[dst]
+    if not keep.any():
+        return chart, 0
+    key, shared = np.unique(src[keep] * n_charts + dst[keep], return_counts=True)
+    src, dst = key // n_charts, key % n_charts
+    # Per small chart the neighbour with the most shared edges (the lowest id of equals).
+    order = np.lexsort((dst, -shared, src))
+    first = order[np.concatenate([[True], src[order][1:] != src[order][:-1]])]
+    target = np.full(n_charts, -1, dtype=np.int64)
+    target[src[first]] = dst[first]
+    mean = np.stack([np.bincount(chart, normals[:, d], n_charts) for d in range(3)], axis=1)
+    mean /= np.maximum(np.linalg.norm(mean, axis=1, keepdims=True), 1e-300)
+    movers = np.flatnonzero(target[chart] >= 0)
+    t = target[chart[movers]]
+    cos = np.einsum("ij,ij->i", normals[movers], mean[t])
+    worst = np.full(n_charts, np.inf)
+    np.minimum.at(worst, chart[movers], cos)
+    target[worst < MERGE_COS] = -1
+    merged = int((target >= 0).sum())
+    if merged == 0:
+        return chart, 0
+    chart = np.where(target[chart] >= 0, target[chart], chart)
+    # Renumbered in order of first appearance: the same for the same input.
+    _, first_face, inverse = np.unique(chart, return_index=True, return_inverse=True)
+    rank = np.empty(len(first_face), dtype=np.int64)
+    rank[np.argsort(first_face, kind="stable")] = np.arange(len(first_face))
+    return rank[inverse.ravel()], merged
 
 
 def _direction_bin(normals: np.ndarray) -> np.ndarray:
@@ -185,9 +239,10 @@ def _direction_bin(normals: np.ndarray) -> np.ndarray:
     return index
 
 
-def _connected_charts(faces: np.ndarray, group: np.ndarray) -> np.ndarray:
-    """Chart id (F,) = connected component of faces with the same group key."""
-    pairs = face_adjacency(faces)
+def _connected_charts(faces: np.ndarray, group: np.ndarray, pairs: np.ndarray | None = None) -> np.ndarray:
+    """Chart id (F,) = connected component of faces with the same group key (``pairs``: the
+    face adjacency, or some of it)."""
+    pairs = face_adjacency(faces) if pairs is None else pairs
     pairs = pairs[group[pairs[:, 0]] == group[pairs[:, 1]]]
     n = len(faces)
     graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
@@ -267,16 +322,19 @@ def _split_large_charts(local, chart, limit):
     return new_chart.ravel().astype(np.int64)
 
 
-def shelf_pack(extent: np.ndarray, page_size: int, gutter: int) -> tuple[np.ndarray, np.ndarray, int]:
-    """Pack rectangles (n, 2) of texels on shelves, tallest first, ``gutter`` texels around each.
+def shelf_pack(extent: np.ndarray, page_size: int, gutter: int,
+               page_height: int | None = None) -> tuple[np.ndarray, np.ndarray, int]:
+    """Pack rectangles (n, 2) of texels on shelves, tallest first, ``gutter`` texels around each,
+    on pages ``page_size`` wide and ``page_height`` (default: ``page_size``) tall.
 
     Returns:
         offset: (n, 2) top-left texel of each rectangle's content on its page.
         page: (n,) page index.
         n_pages: int.
     """
+    page_height = page_size if page_height is None else int(page_height)
     size = np.ceil(extent).astype(np.int64) + 2 * gutter + 1
-    if (size > page_size).any():
+    if (size[:, 0] > page_size).any() or (size[:, 1] > page_height).any():
         raise FrontexError(f"a chart of {size.max()} texels does not fit a page of {page_size}; "
                            "raise max_page_size or the texel size")
     order = np.lexsort((np.arange(len(size)), -size[:, 0], -size[:, 1]))
@@ -291,7 +349,7 @@ def shelf_pack(extent: np.ndarray, page_size: int, gutter: int) -> tuple[np.ndar
     while start < len(order):
         end = int(np.searchsorted(cum, cum[start] + page_size, side="right")) - 1
         shelf_h = int(h[start])
-        if y + shelf_h > page_size:
+        if y + shelf_h > page_height:
             y, p = 0, p + 1
         idx = order[start:end]
         offset[idx, 0] = cum[start:end] - cum[start] + gutter
@@ -300,6 +358,12 @@ def shelf_pack(extent: np.ndarray, page_size: int, gutter: int) -> tuple[np.ndar
         y += shelf_h
         start = end
     return offset, page, p + 1
+
+
+def _used_height(extent: np.ndarray, offset: np.ndarray, gutter: int) -> int:
+    """Texel rows a packing (:func:`shelf_pack` ``offset``) of rectangles ``extent`` uses,
+    gutter below the lowest included."""
+    return int((offset[:, 1] + np.ceil(extent[:, 1]) + gutter + 1).max()) if len(offset) else 1
 
 
 def front_plane_charts(vertices, faces, normals, areas, label, texels_per_unit, max_page_size, gutter,
@@ -317,22 +381,32 @@ def front_plane_charts(vertices, faces, normals, areas, label, texels_per_unit, 
         local = _flatten(vertices, faces, normals, areas, chart, tpu)
     n_charts = int(chart.max()) + 1
     ext = _chart_extent(local, chart, n_charts)
-    # A page only as large as the charts need (square, multiple of 64), up to max_page_size.
-    need = float(np.sum((np.ceil(ext) + 2 * gutter + 1).prod(axis=1))) / 0.75
-    side = int(min(max_page_size, max(64, np.ceil(np.sqrt(need) / 64) * 64), ))
-    side = max(side, int(np.ceil(ext.max())) + 2 * gutter + 1)
+    # One page only as large as the charts need: the narrowest width (a multiple of 64, up to
+    # max_page_size) at which the shelves fit in a height no larger than the width, the height
+    # then cut to the last shelf (a multiple of 16). Charts that fill more than one page go on
+    # square pages of max_page_size.
+    need = float(np.sum((np.ceil(ext) + 2 * gutter + 1).prod(axis=1)))
+    widest = int(np.ceil(ext[:, 0].max())) + 2 * gutter + 1
+    side = int(min(max_page_size, max(64, widest, np.floor(np.sqrt(need) / 64) * 64)))
+    height = side
     while True:
-        offset, page, n_pages = shelf_pack(ext, side, gutter)
-        if n_pages == 1 or side >= max_page_size:
+        offset, page, n_pages = shelf_pack(ext, side, gutter, page_height=max_page_size)
+        if n_pages == 1:
+            used = _used_height(ext, offset, gutter)
+            if used <= side or side >= max_page_size:
+                height = min(max_page_size, int(np.ceil(used / 16) * 16))
+                break
+        elif side >= max_page_size:
+            offset, page, n_pages = shelf_pack(ext, side, gutter)
             break
-        side = min(max_page_size, int(np.ceil(side * 1.15 / 64) * 64))
+        side = min(max_page_size, side + 64)
     corner = local + offset[chart][:, None, :]
     key = chart[:, None] * len(vertices) + faces
     uniq, inverse = np.unique(key.ravel(), return_inverse=True)
     return Atlas(
         corner_texel=corner,
         face_page=page[chart],
-        page_sizes=[(side, side)] * n_pages,
+        page_sizes=[(side, height)] if n_pages == 1 else [(side, side)] * n_pages,
         vertex_source=(uniq % len(vertices)).astype(np.int64),
         atlas_faces=inverse.reshape(-1, 3).astype(np.int64),
         chart_of_face=chart,
