@@ -196,21 +196,17 @@ def _rasterize(corner_texel: np.ndarray, face_ids: np.ndarray, size: tuple[int, 
     for name in ("in", "touch"):
         columns["row0" + name], columns["row1" + name] = row_first[name], row_last[name]
     y_lo = y_lo.astype(np.int64)
-    # Chunks of faces with at most RASTER_CHUNK rows in all (the temporaries stay in cache).
-    cum = np.cumsum(ny)
-    cuts = np.searchsorted(cum, np.arange(RASTER_CHUNK, int(cum[-1]) if len(cum) else 0, RASTER_CHUNK))
-    chunks = [idx for idx in np.split(np.arange(len(corner_texel)), np.unique(cuts)) if len(idx)]
+    chunks = _row_chunks(ny)
 
-    def spans(idx):
+    def spans(chunk):
         """The chunk's inside texels (lin, face), its border texels (lin, face) and its touch runs."""
-        rows = ny[idx]
-        sl = slice(int(idx[0]), int(idx[-1]) + 1)
+        sl, rows = chunk
 
-        def col(key):  # a per-face column expanded to the chunk's (face, texel row) pairs
-            return np.repeat(columns[key][sl], rows)
+        def col(key):  # a per-face column, broadcast over the chunk's (face, texel row) pairs
+            return columns[key][sl, None]
 
-        y = np.arange(int(rows.sum()), dtype=np.int64) - np.repeat(np.cumsum(rows) - rows - y_lo[sl], rows)
-        yc = y + 0.5
+        y2 = y_lo[sl, None] + np.arange(rows, dtype=np.int64)  # (faces, rows)
+        yc = y2 + 0.5
         qL = [col(f"qL{k}") for k in range(3)]
         qU = [col(f"qU{k}") for k in range(3)]
         out = []
@@ -221,10 +217,11 @@ def _rasterize(corner_texel: np.ndarray, face_ids: np.ndarray, size: tuple[int, 
             last = np.minimum(np.minimum(qU[0] * yc + col(f"rU{name}0"), qU[1] * yc + col(f"rU{name}1")),
                               qU[2] * yc + col(f"rU{name}2"))
             last = np.minimum(np.floor(last, out=last), col("x1"))
-            last[(y < col("row0" + name)) | (y > col("row1" + name))] = -1.0
+            last[(y2 < col("row0" + name)) | (y2 > col("row1" + name))] = -1.0
+            first, last = first.ravel(), last.ravel()
             out.append((first.astype(np.int64), np.maximum(last, first - 1).astype(np.int64)))
         (i0, i1), (t0, t1) = out
-        start = y * width
+        start = y2.ravel() * width
         fid = np.repeat(face_ids[sl].astype(np.int32), rows)
         inside = i1 >= i0
         count = i1 - i0 + 1
@@ -249,6 +246,32 @@ def _rasterize(corner_texel: np.ndarray, face_ids: np.ndarray, size: tuple[int, 
         free = np.flatnonzero(code[lin] < 0)
         code[lin[free]] = -2 - f[free]
     return code, runs
+
+
+def _row_counts(corner_texel: np.ndarray, height: int) -> np.ndarray:
+    """(Fp,) int64 texel rows the bounding box of each face (corner_texel (Fp, 3, 2)) meets."""
+    py = corner_texel[:, :, 1]
+    y_lo = np.clip(np.floor(py.min(axis=1)), 0, height)
+    y_hi = np.clip(np.ceil(py.max(axis=1)), 0, height)
+    return np.maximum(y_hi - y_lo, 0).astype(np.int64)
+
+
+def _row_chunks(ny: np.ndarray) -> list[tuple[slice, int]]:
+    """Chunks (faces, rows) of consecutive faces with the same number of rows ``ny`` (Fp,)
+    each, at most RASTER_CHUNK (face, row) pairs per chunk (one face at least): each chunk is
+    one (faces, rows) grid, per-face values broadcast over its rows rather than repeated.
+    Faces in order of ``ny`` (within their photo, :func:`_page_texels`) make few chunks."""
+    if len(ny) == 0:
+        return []
+    cuts = np.concatenate([[0], np.flatnonzero(ny[1:] != ny[:-1]) + 1, [len(ny)]])
+    chunks = []
+    for a, b in zip(cuts[:-1].tolist(), cuts[1:].tolist()):
+        rows = int(ny[a])
+        if rows == 0:
+            continue
+        step = max(1, RASTER_CHUNK // rows)
+        chunks.extend((slice(c, min(c + step, b)), rows) for c in range(a, b, step))
+    return chunks
 
 
 def _owned_texels(code: np.ndarray, runs, threads: int | None = 1) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -384,7 +407,9 @@ class _Page:
 def _page_texels(atlas: Atlas, page_index: int, best: np.ndarray, n_views: int, threads: int | None = 1) -> _Page:
     size = atlas.page_sizes[page_index]
     on_page = np.flatnonzero(atlas.face_page == page_index)
-    on_page = on_page[np.argsort(best[on_page], kind="stable")]  # by best photo, then face id
+    # By best photo, then texel rows (the rasteriser's chunks, :func:`_row_chunks`), then face id.
+    ny = _row_counts(atlas.corner_texel[on_page], size[1])
+    on_page = on_page[np.lexsort((ny, best[on_page]))]
     code, runs = _rasterize(atlas.corner_texel[on_page], on_page.astype(np.int32), size, threads)
     lin, face, border = _owned_texels(code, runs, threads)
     del code, runs
