@@ -213,32 +213,40 @@ def _merge_small_charts(normals: np.ndarray, chart: np.ndarray, pairs: np.ndarra
     merged = int((target >= 0).sum())
     if merged == 0:
         return chart, 0
-    chart = np.where(target[chart] >= 0, target[chart], chart)
-    # Renumbered in order of first appearance: the same for the same input.
-    _, first_face, inverse = np.unique(chart, return_index=True, return_inverse=True)
-    rank = np.empty(len(first_face), dtype=np.int64)
-    rank[np.argsort(first_face, kind="stable")] = np.arange(len(first_face))
-    return rank[inverse.ravel()], merged
+    # The charts that are left keep their order, numbered 0.. without gaps.
+    new_id = np.where(target >= 0, target, np.arange(n_charts))
+    alive = np.zeros(n_charts, dtype=bool)
+    alive[new_id] = True
+    rank = np.cumsum(alive) - 1
+    return rank[new_id][chart], merged
 
 
 def _direction_bin(normals: np.ndarray) -> np.ndarray:
-    """(F,) index of the :func:`_direction_bins` direction nearest each normal (F, 3) (the first
-    of equals, as argmax): a running maximum over the 26 directions on 1-D columns, without the
-    (F, 26) product."""
+    """(F,) index of the :func:`_direction_bins` direction nearest each normal (F, 3).
+
+    The nearest of the 26 directions (a vector of -1, 0, 1 per axis, normalised) keeps the k
+    largest components of the normal by magnitude, with their signs, for the k in 1, 2, 3 with
+    the largest score (sum of those k magnitudes) / sqrt(k); so three scores per face rather
+    than 26, on 1-D columns. Exact ties (measure zero) go to the first axis."""
     comp = [np.ascontiguousarray(normals[:, k], dtype=np.float64) for k in range(3)]
-    best = np.full(len(normals), -np.inf)
+    mag = [np.abs(c) for c in comp]
+    top = np.where(mag[1] > mag[0], 1, 0)
+    top = np.where(mag[2] > np.maximum(mag[0], mag[1]), 2, top)  # the largest magnitude's axis
+    low = np.where(mag[1] < mag[0], 1, 0)
+    low = np.where(mag[2] < np.minimum(mag[0], mag[1]), 2, low)  # the smallest one's
+    low = np.where(low == top, (top + 2) % 3, low)  # all equal: any other axis
+    total = mag[0] + mag[1] + mag[2]
+    largest = np.maximum(np.maximum(mag[0], mag[1]), mag[2])
+    smallest = np.minimum(np.minimum(mag[0], mag[1]), mag[2])
+    s1, s2, s3 = largest, (total - smallest) / np.sqrt(2.0), total / np.sqrt(3.0)
+    k = np.where(s2 > s1, 2, 1)
+    k = np.where(s3 > np.maximum(s1, s2), 3, k)
     index = np.zeros(len(normals), dtype=np.int64)
-    for j, d in enumerate(_direction_bins()):
-        score = None
-        for x, dk in zip(comp, d):
-            if dk != 0:  # the zero terms add exactly nothing
-                score = x * dk if score is None else score + x * dk
-        better = score > best
-        best = np.where(better, score, best)
-        index[better] = j
-    return index
-
-
+    for axis, weight in enumerate((9, 3, 1)):
+        keep = np.where(k == 1, top == axis, np.where(k == 2, low != axis, True))
+        digit = np.where(keep, np.where(comp[axis] < 0, 0, 2), 1)  # -1, 0, +1 as 0, 1, 2
+        index += weight * digit
+    return index - (index > 13)  # (0, 0, 0), entry 13, is not a direction
 def _connected_charts(faces: np.ndarray, group: np.ndarray, pairs: np.ndarray | None = None) -> np.ndarray:
     """Chart id (F,) = connected component of faces with the same group key (``pairs``: the
     face adjacency, or some of it)."""

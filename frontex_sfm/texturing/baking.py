@@ -90,14 +90,25 @@ def face_affine_maps(vertices: np.ndarray, faces: np.ndarray, corner_texel: np.n
     Returns:
         A: (F, 3, 2), b: (F, 3) (scene units per texel, scene units).
     """
-    X = vertices[faces]
-    E = np.stack([X[:, 1] - X[:, 0], X[:, 2] - X[:, 0]], axis=2)  # (F, 3, 2)
-    U = np.stack([corner_texel[:, 1] - corner_texel[:, 0], corner_texel[:, 2] - corner_texel[:, 0]], axis=2)
-    det = U[:, 0, 0] * U[:, 1, 1] - U[:, 0, 1] * U[:, 1, 0]
-    det = np.where(np.abs(det) > 1e-12, det, 1e-12)
-    U_inv = np.stack([np.stack([U[:, 1, 1], -U[:, 0, 1]], 1), np.stack([-U[:, 1, 0], U[:, 0, 0]], 1)], 1) / det[:, None, None]
-    A = E @ U_inv
-    b = X[:, 0] - np.einsum("fij,fj->fi", A, corner_texel[:, 0])
+    # On 1-D columns (numpy is slow along axes of length 2 and 3): A = E U^-1 with E the scene
+    # edge vectors and U = [[u1, u2], [v1, v2]] the texel edge vectors.
+    p = [[np.ascontiguousarray(corner_texel[:, k, d], dtype=np.float64) for d in range(2)] for k in range(3)]
+    u1, v1 = p[1][0] - p[0][0], p[1][1] - p[0][1]
+    u2, v2 = p[2][0] - p[0][0], p[2][1] - p[0][1]
+    det = u1 * v2 - u2 * v1
+    inv_det = 1.0 / np.where(np.abs(det) > 1e-12, det, 1e-12)
+    i00, i01, i10, i11 = v2 * inv_det, -u2 * inv_det, -v1 * inv_det, u1 * inv_det
+    A = np.empty((len(faces), 3, 2))
+    b = np.empty((len(faces), 3))
+    corner = [np.ascontiguousarray(faces[:, k]) for k in range(3)]
+    for d in range(3):
+        column = np.ascontiguousarray(vertices[:, d], dtype=np.float64)
+        x0 = column[corner[0]]
+        e1, e2 = column[corner[1]] - x0, column[corner[2]] - x0
+        a0 = e1 * i00 + e2 * i10
+        a1 = e1 * i01 + e2 * i11
+        A[:, d, 0], A[:, d, 1] = a0, a1
+        b[:, d] = x0 - (a0 * p[0][0] + a1 * p[0][1])
     return A, b
 
 
@@ -455,11 +466,14 @@ class _PhotoMaps:
         if self.pinhole:
             P = view.K @ np.concatenate([view.R, view.t[:, None]], axis=1)
             # (3, 3, n): the faces' rows of [A, A o + b], gathered once (not once per coefficient).
-            G = baker.G[:3].reshape(9, -1)[:, faces].reshape(3, 3, -1)
+            G = baker.G[:3].reshape(9, -1)[:, faces]
+            # One (3, 3) x (3, 3n) product: row i, block j is coefficient 3 i + j of every face.
+            C = (P[:, :3] @ G.reshape(3, -1)).reshape(3, 3, -1)
+            C[:, 2] += P[:, 3, None]
+            C = C.astype(np.float32)
             for i in range(3):
                 for j in range(3):
-                    acc = P[i, 3] * (j == 2) + P[i, 0] * G[0, j] + P[i, 1] * G[1, j] + P[i, 2] * G[2, j]
-                    self.cols[f"c{3 * i + j}"] = acc.astype(np.float32)
+                    self.cols[f"c{3 * i + j}"] = C[i, j]
         for key, value in (extra or {}).items():
             self.cols[key] = value[faces]
 
@@ -534,24 +548,32 @@ def _face_chunks(counts: np.ndarray):
     return out
 
 
+def _face_maps(vertices: np.ndarray, faces: np.ndarray, corner_texel: np.ndarray):
+    """The per-face maps the passes share: A (F, 3, 2) and b (F, 3) of :func:`face_affine_maps`,
+    the faces' first corners o (two float32 (F,) columns) and G (4, 3, F), per face
+    ``[[A, A o + b], [0, 0, 1]]`` (texel offsets from o -> homogeneous scene point)."""
+    A, b = face_affine_maps(vertices, faces, corner_texel)
+    o = corner_texel[:, 0].astype(np.float32)
+    origin = (np.ascontiguousarray(o[:, 0]), np.ascontiguousarray(o[:, 1]))
+    G = np.zeros((4, 3, len(faces)))
+    G[:3, :2] = A.transpose(1, 2, 0)
+    G[:3, 2] = b.T + A[:, :, 0].T * origin[0].astype(np.float64) + A[:, :, 1].T * origin[1].astype(np.float64)
+    G[3, 2] = 1.0
+    return A, b, origin, G
+
+
 class _Baker:
     """The state shared by the two passes (see module docstring)."""
 
     def __init__(self, vertices, faces, atlas, candidates, views, depth_maps, depth_tolerance, min_angle_cos,
-                 correction, blend, strict):
+                 correction, blend, strict, maps=None):
+        """``maps``: :func:`_face_maps` of these faces (computed here when None)."""
         self.vertices, self.faces, self.atlas = vertices, faces, atlas
         self.candidates, self.views, self.depth_maps = candidates, views, depth_maps
         self.depth_tolerance, self.min_angle_cos = depth_tolerance, min_angle_cos
         self.correction, self.blend, self.strict = correction, blend, strict
-        self.A, self.b = face_affine_maps(vertices, faces, atlas.corner_texel)
-        o = atlas.corner_texel[:, 0].astype(np.float32)
-        self.origin = (np.ascontiguousarray(o[:, 0]), np.ascontiguousarray(o[:, 1]))
-        # (4, 3, F): per face [[A, A o + b], [0, 0, 1]] (texel offsets from o -> homogeneous scene point).
-        G = np.zeros((4, 3, len(faces)))
-        G[:3, :2] = self.A.transpose(1, 2, 0)
-        G[:3, 2] = (self.b + np.einsum("fij,fj->fi", self.A, o.astype(np.float64))).T
-        G[3, 2] = 1.0
-        self.G = G
+        self.A, self.b, self.origin, self.G = maps if maps is not None else _face_maps(vertices, faces,
+                                                                                      atlas.corner_texel)
         self.pages: list[_Page] = []
         self.view_of: list[np.ndarray] = []  # per page (N,) int16 photo painting each texel, -1 none
         self.extra: list[dict[int, np.ndarray]] = []  # per page: photo -> texels it paints outside its best slice
@@ -826,12 +848,16 @@ def bake(vertices: np.ndarray, faces: np.ndarray, atlas: Atlas, candidates: View
         cpu_seconds[part] = cpu_seconds.get(part, 0.0) + now[1] - clock[1]
         clock[:] = now
 
-    baker = _Baker(vertices, faces, atlas, candidates, views, depth_maps, depth_tolerance, min_angle_cos,
-                   correction, blend, strict)
+    # The faces' maps on a thread of their own while the pages are rasterised.
+    maps = in_background(_face_maps, vertices, faces, atlas.corner_texel, threads=threads)
     best = candidates.view[:, 0]
+    pages = []
     for page_index, size in enumerate(atlas.page_sizes):
         log.info("page %d/%d: rasterising %dx%d texels", page_index + 1, len(atlas.page_sizes), size[0], size[1])
-        baker.pages.append(_page_texels(atlas, page_index, best, len(views), threads))
+        pages.append(_page_texels(atlas, page_index, best, len(views), threads))
+    baker = _Baker(vertices, faces, atlas, candidates, views, depth_maps, depth_tolerance, min_angle_cos,
+                   correction, blend, strict, maps())
+    baker.pages = pages
     n_texels = sum(len(p.lin) for p in baker.pages)
     lap("rasterise")
     log.info("baking: %d chart texels; testing them against %d photo(s) (depth maps, silhouettes)",
