@@ -39,8 +39,9 @@ def edge_distance(view: View, depth_map: DepthMap, min_angle_cos: float = 0.1) -
     nearest pixel at a depth discontinuity (a large value where there is none)."""
     near = depth_map.near
     far = cv2.dilate(depth_map.depth, np.ones((3, 3), np.uint8), borderType=cv2.BORDER_REPLICATE)
-    with np.errstate(invalid="ignore"):
-        edge = np.isfinite(near) & (far > near * (1.0 + jump_threshold(view, depth_map, min_angle_cos)))
-    if not edge.any():
+    # 255 away from discontinuities, 0 at them (the transform's zeros), in one OpenCV pass.
+    # Background (no hit) is +inf in both maps: far <= inf there, so never an edge itself.
+    away = cv2.compare(far, near * np.float32(1.0 + jump_threshold(view, depth_map, min_angle_cos)), cv2.CMP_LE)
+    if cv2.countNonZero(away) == away.size:
         return np.full(near.shape, np.float32(1e9))
-    return cv2.distanceTransform((~edge).astype(np.uint8), cv2.DIST_L2, 3)
+    return cv2.distanceTransform(away, cv2.DIST_L2, 3)
