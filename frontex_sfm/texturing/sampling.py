@@ -105,19 +105,20 @@ def sample_pyramid_parts(pyramid: list[np.ndarray], u: np.ndarray, v: np.ndarray
         rest: (Nr,) the other indices; rest_rgb: (Nr, C) float32.
     """
     n_levels = len(pyramid)
+    # Level log2(footprint) clipped to [0, n_levels - 1] (NaN: 0): level 0 exactly, the one
+    # lookup, is a footprint of at most one pixel (or NaN); the level is computed for the others.
+    over = footprint > np.float32(1.0)
+    rest = np.flatnonzero(over)
+    base = np.flatnonzero(~over)
+    foot = footprint[rest]
     with np.errstate(divide="ignore", invalid="ignore"):
-        level = np.clip(np.log2(np.maximum(footprint, np.float32(1e-6))), np.float32(0.0), np.float32(n_levels - 1))
-    level = np.nan_to_num(level, nan=0.0)
-    lo = level.astype(np.int32)  # floor: level >= 0
-    frac = level - lo
-    is_base = (frac == 0) & (lo == 0)
-    base = np.flatnonzero(is_base)
+        level = np.clip(np.log2(foot), np.float32(0.0), np.float32(n_levels - 1))
+    lo_r = level.astype(np.int32)  # floor: level >= 0
+    frac = level - lo_r
     base_rgb = _remap_raw(pyramid[0], u[base] - np.float32(0.5), v[base] - np.float32(0.5), cv2.INTER_CUBIC)
-    rest = np.flatnonzero(~is_base)
     rest_rgb = np.empty((len(rest), pyramid[0].shape[2]), dtype=np.float32)
     if len(rest) == 0:
         return base, base_rgb, rest, rest_rgb
-    lo_r = lo[rest]
     for L in np.unique(lo_r).tolist():
         at = np.flatnonzero(lo_r == L)
         sel = rest[at]
@@ -127,7 +128,7 @@ def sample_pyramid_parts(pyramid: list[np.ndarray], u: np.ndarray, v: np.ndarray
             s1 = np.float32(0.5 ** (L + 1))
             c1 = _remap(pyramid[L + 1], (u[sel] - np.float32(0.5)) * s1, (v[sel] - np.float32(0.5)) * s1,
                         cv2.INTER_CUBIC)
-            w = frac[sel, None]
+            w = frac[at, None]
             rest_rgb[at] = c0 + (c1 - c0) * w
         else:
             rest_rgb[at] = c0
