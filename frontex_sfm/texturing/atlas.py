@@ -189,6 +189,8 @@ def _merge_small_charts(normals: np.ndarray, chart: np.ndarray, pairs: np.ndarra
     size = np.bincount(chart, minlength=n_charts)
     small = size <= SMALL_CHART_FACES
     a, b = chart[pairs[:, 0]], chart[pairs[:, 1]]
+    across = np.flatnonzero(a != b)  # the pairs across charts (few)
+    a, b = a[across], b[across]
     # Both directions of each pair: (small chart, chart that is not small).
     src = np.concatenate([a, b])
     dst = np.concatenate([b, a])

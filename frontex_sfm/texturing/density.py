@@ -167,6 +167,35 @@ def _weighted_quantile_per_group(values: np.ndarray, weights: np.ndarray, group:
     return values[order][np.clip(np.minimum(pos, end), start, None)]
 
 
+def _density_step(density: np.ndarray) -> np.ndarray:
+    """Quarter-octave step of densities (> 0): the smallest k with 2^(k / STEPS_PER_OCTAVE) >= density."""
+    return np.ceil(np.log2(density) * STEPS_PER_OCTAVE - 1e-9)
+
+
+def _chart_steps(density: np.ndarray, seen: np.ndarray, weight: np.ndarray, group: np.ndarray) -> np.ndarray:
+    """(n_groups,) density step (:func:`_density_step`) of each group's weighted CHART_QUANTILE
+    of its seen faces' densities. The step is monotone in the density, so it is the same
+    quantile of the faces' steps, which take few values: a (group, step) histogram of the
+    weights and its running sums replace a sort of all faces. Groups no photo sees get a step
+    below every other (their faces are given a density of their own)."""
+    n_groups = int(group.max()) + 1
+    valid = seen & (density > 0)
+    if not valid.any():
+        return np.zeros(n_groups)
+    face_step = np.zeros(len(density), dtype=np.int64)
+    face_step[valid] = _density_step(density[valid]).astype(np.int64)
+    lo = int(face_step[valid].min()) - 1  # bin 0: faces without a density
+    n_bins = int(face_step[valid].max()) - lo + 1
+    if n_groups * n_bins > 50_000_000:  # a very wide range of densities: sort instead
+        chart = _weighted_quantile_per_group(np.where(seen, density, 0.0), weight, group, CHART_QUANTILE)
+        return _density_step(np.maximum(chart, 1e-300))
+    face_bin = np.where(valid, face_step - lo, 0)
+    hist = np.bincount(group * n_bins + face_bin, weight, n_groups * n_bins).reshape(n_groups, n_bins)
+    cum = np.cumsum(hist, axis=1)
+    first = np.argmax(cum >= CHART_QUANTILE * cum[:, -1:], axis=1)
+    return (first + lo).astype(np.float64)
+
+
 def _median_texel_size(tpu: np.ndarray, areas: np.ndarray) -> float:
     order = np.argsort(tpu, kind="stable")
     cum = np.cumsum(areas[order])
@@ -196,8 +225,7 @@ def plan_density(views: list[View], vertices: np.ndarray, faces: np.ndarray, nor
         charts = proto_charts(faces, normals, label)
         group = charts
         weight = np.where(seen, areas, 0.0) + 1e-300
-        chart_tpu = _weighted_quantile_per_group(np.where(seen, density, 0.0), weight, group, CHART_QUANTILE)
-        steps = np.ceil(np.log2(np.maximum(chart_tpu, 1e-300)) * STEPS_PER_OCTAVE - 1e-9)
+        steps = _chart_steps(density, seen, weight, group)
         tpu = np.where(seen, 2.0 ** (steps[group] / STEPS_PER_OCTAVE), 0.0)
     else:
         mode = "fixed"
