@@ -121,7 +121,7 @@ def _two_grid(idx: np.ndarray, holes: np.ndarray, width: int, comp: np.ndarray, 
     cells, cell = np.unique(key, return_inverse=True)
     m = len(idx)
     P = sp.csr_matrix((np.ones(m), cell.astype(np.int64), np.arange(m + 1)), shape=(m, len(cells)))
-    G = graph[idx][:, idx]
+    G = graph if m == graph.shape[0] else _principal_submatrix(graph, idx)
     A = (sp.diags(degree[idx]) - G).tocsr()
     lu = splu((P.T @ A @ P).tocsc(), permc_spec="MMD_AT_PLUS_A")
     b = rhs[idx]
@@ -137,6 +137,16 @@ def _two_grid(idx: np.ndarray, holes: np.ndarray, width: int, comp: np.ndarray, 
         for _ in range(SWEEPS):
             x = (b32 + G32 @ x) * inv
     return x
+
+
+def _principal_submatrix(graph: sp.csr_matrix, idx: np.ndarray) -> sp.csr_matrix:
+    """``graph[idx][:, idx]`` for ascending ``idx`` made of whole connected components (so
+    every neighbour of a kept row is kept): the rows, their column indices renumbered (still
+    ascending), with no search of the columns."""
+    rows = graph[idx]
+    position = np.full(graph.shape[1], -1, dtype=np.int32)
+    position[idx] = np.arange(len(idx), dtype=np.int32)
+    return sp.csr_matrix((rows.data, position[rows.indices], rows.indptr), shape=(len(idx), len(idx)))
 
 
 def nearest_known(known: np.ndarray) -> np.ndarray:
