@@ -163,60 +163,17 @@ def _rasterize(corner_texel: np.ndarray, face_ids: np.ndarray, size: tuple[int, 
     width, height = size
     runs = []
     code = np.full(width * height, -1, dtype=np.int32)
-    # Per-face work on 1-D columns (corner k's x and y): numpy is slow along axes of length 3.
-    px = [np.ascontiguousarray(corner_texel[:, k, 0], dtype=np.float64) for k in range(3)]
-    py = [np.ascontiguousarray(corner_texel[:, k, 1], dtype=np.float64) for k in range(3)]
-    # Texel squares [i, i+1) that meet the triangle's bounding box.
-    x_lo = np.clip(np.floor(np.minimum(np.minimum(px[0], px[1]), px[2])), 0, width)
-    x_hi = np.clip(np.ceil(np.maximum(np.maximum(px[0], px[1]), px[2])), 0, width)
-    y_lo = np.clip(np.floor(np.minimum(np.minimum(py[0], py[1]), py[2])), 0, height)
-    y_hi = np.clip(np.ceil(np.maximum(np.maximum(py[0], py[1]), py[2])), 0, height)
-    ny = np.maximum(y_hi - y_lo, 0).astype(np.int64)
-    # Edge k (corner k to k + 1) as d_k = a x + b y + c, positive inside, (a, b) a unit normal;
-    # a texel square reaches m_k = (|a| + |b|) / 2 past the edge from its centre.
-    ex = [px[(k + 1) % 3] - px[k] for k in range(3)]
-    ey = [py[(k + 1) % 3] - py[k] for k in range(3)]
-    orient = np.sign(ex[0] * ey[2] - ey[0] * ex[2])  # -cross(e0, -e2)
-    # Per edge, the run's bound in a row of centre yc is x - 0.5 = q yc + r: a lower bound where
-    # a > 0, an upper one where a < 0 (the other kind gets q = 0, r = -+inf). Edges with a = 0
-    # (|a| < 1e-9) bound the rows instead: b yc + c + reach >= 0, b = +-1.
-    columns = {"x0": x_lo, "x1": x_hi - 1.0}
-    row_first = {"in": y_lo.copy(), "touch": y_lo.copy()}
-    row_last = {"in": y_hi - 1.0, "touch": y_hi - 1.0}
-    for k in range(3):
-        a, b = ey[k] * orient, -ex[k] * orient
-        norm = np.maximum(np.hypot(a, b), 1e-12)
-        a /= norm
-        b /= norm
-        c = -(a * px[k] + b * py[k])
-        m = 0.5 * (np.abs(a) + np.abs(b))
-        flat = np.abs(a) < 1e-9
-        lower, upper = a >= 1e-9, a <= -1e-9
-        safe = np.where(flat, 1.0, a)
-        q = -b / safe
-        columns[f"qL{k}"] = np.where(lower, q, 0.0)
-        columns[f"qU{k}"] = np.where(upper, q, 0.0)
-        for name, reach in (("in", 0.0), ("touch", m)):
-            r = -(c + reach) / safe - 0.5
-            columns[f"rL{name}{k}"] = np.where(lower, r, -np.inf)
-            columns[f"rU{name}{k}"] = np.where(upper, r, np.inf)
-            if flat.any():
-                y_edge = -(c + reach) / np.where(flat, b, 1.0) - 0.5
-                row_first[name] = np.where(flat & (b > 0), np.maximum(row_first[name], np.ceil(y_edge)), row_first[name])
-                row_last[name] = np.where(flat & (b < 0), np.minimum(row_last[name], np.floor(y_edge)), row_last[name])
-    for name in ("in", "touch"):
-        columns["row0" + name], columns["row1" + name] = row_first[name], row_last[name]
-    y_lo = y_lo.astype(np.int64)
-    chunks = _row_chunks(ny)
+    chunks = _row_chunks(_row_counts(corner_texel, height))
 
     def spans(chunk):
         """The chunk's inside texels (lin, face), its border texels (lin, face) and its touch runs."""
         sl, rows = chunk
+        columns, y_lo = _edge_columns(corner_texel[sl], width, height)
 
         def col(key):  # a per-face column, broadcast over the chunk's (face, texel row) pairs
-            return columns[key][sl, None]
+            return columns[key][:, None]
 
-        y2 = y_lo[sl, None] + np.arange(rows, dtype=np.int64)  # (faces, rows)
+        y2 = y_lo[:, None] + np.arange(rows, dtype=np.int64)  # (faces, rows)
         yc = y2 + 0.5
         qL = [col(f"qL{k}") for k in range(3)]
         qU = [col(f"qU{k}") for k in range(3)]
@@ -257,6 +214,55 @@ def _rasterize(corner_texel: np.ndarray, face_ids: np.ndarray, size: tuple[int, 
         free = np.flatnonzero(code[lin] < 0)
         code[lin[free]] = -2 - f[free]
     return code, runs
+
+
+def _edge_columns(corner_texel: np.ndarray, width: int, height: int) -> tuple[dict, np.ndarray]:
+    """Per face of ``corner_texel`` (n, 3, 2) the (n,) columns the scanlines of :func:`_rasterize`
+    need (computed per chunk, on the chunk's thread), and the first row (int64) of each face's
+    bounding box."""
+    # Per-face work on 1-D columns (corner k's x and y): numpy is slow along axes of length 3.
+    px = [np.ascontiguousarray(corner_texel[:, k, 0], dtype=np.float64) for k in range(3)]
+    py = [np.ascontiguousarray(corner_texel[:, k, 1], dtype=np.float64) for k in range(3)]
+    # Texel squares [i, i+1) that meet the triangle's bounding box.
+    x_lo = np.clip(np.floor(np.minimum(np.minimum(px[0], px[1]), px[2])), 0, width)
+    x_hi = np.clip(np.ceil(np.maximum(np.maximum(px[0], px[1]), px[2])), 0, width)
+    y_lo = np.clip(np.floor(np.minimum(np.minimum(py[0], py[1]), py[2])), 0, height)
+    y_hi = np.clip(np.ceil(np.maximum(np.maximum(py[0], py[1]), py[2])), 0, height)
+    # Edge k (corner k to k + 1) as d_k = a x + b y + c, positive inside, (a, b) a unit normal;
+    # a texel square reaches m_k = (|a| + |b|) / 2 past the edge from its centre.
+    ex = [px[(k + 1) % 3] - px[k] for k in range(3)]
+    ey = [py[(k + 1) % 3] - py[k] for k in range(3)]
+    orient = np.sign(ex[0] * ey[2] - ey[0] * ex[2])  # -cross(e0, -e2)
+    # Per edge, the run's bound in a row of centre yc is x - 0.5 = q yc + r: a lower bound where
+    # a > 0, an upper one where a < 0 (the other kind gets q = 0, r = -+inf). Edges with a = 0
+    # (|a| < 1e-9) bound the rows instead: b yc + c + reach >= 0, b = +-1.
+    columns = {"x0": x_lo, "x1": x_hi - 1.0}
+    row_first = {"in": y_lo.copy(), "touch": y_lo.copy()}
+    row_last = {"in": y_hi - 1.0, "touch": y_hi - 1.0}
+    for k in range(3):
+        a, b = ey[k] * orient, -ex[k] * orient
+        norm = np.maximum(np.hypot(a, b), 1e-12)
+        a /= norm
+        b /= norm
+        c = -(a * px[k] + b * py[k])
+        m = 0.5 * (np.abs(a) + np.abs(b))
+        flat = np.abs(a) < 1e-9
+        lower, upper = a >= 1e-9, a <= -1e-9
+        safe = np.where(flat, 1.0, a)
+        q = -b / safe
+        columns[f"qL{k}"] = np.where(lower, q, 0.0)
+        columns[f"qU{k}"] = np.where(upper, q, 0.0)
+        for name, reach in (("in", 0.0), ("touch", m)):
+            r = -(c + reach) / safe - 0.5
+            columns[f"rL{name}{k}"] = np.where(lower, r, -np.inf)
+            columns[f"rU{name}{k}"] = np.where(upper, r, np.inf)
+            if flat.any():
+                y_edge = -(c + reach) / np.where(flat, b, 1.0) - 0.5
+                row_first[name] = np.where(flat & (b > 0), np.maximum(row_first[name], np.ceil(y_edge)), row_first[name])
+                row_last[name] = np.where(flat & (b < 0), np.minimum(row_last[name], np.floor(y_edge)), row_last[name])
+    for name in ("in", "touch"):
+        columns["row0" + name], columns["row1" + name] = row_first[name], row_last[name]
+    return columns, y_lo.astype(np.int64)
 
 
 def _row_counts(corner_texel: np.ndarray, height: int) -> np.ndarray:
