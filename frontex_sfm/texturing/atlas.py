@@ -17,7 +17,12 @@ Strategies (``chart_strategy``):
   connected charts; each chart is laid flat on its own front plane (the plane of its mean
   normal, its long axis along the page's x), so every face keeps nearly its true shape at one
   texel density, and the charts' rectangles are packed on shelves. xatlas's packer was measured
-  too slow for 10^5 charts, so shelves are packed here.
+  too slow for 10^5 charts (and 3.6 s for the relief's 2,640), so shelves are packed here.
+  Charts of at most SMALL_CHART_FACES faces (a curved surface leaves thousands of one or two
+  faces along the bins' borders, each paying a gutter of its own) join the neighbouring chart
+  of their photo when all their faces are within 37 degrees of its mean normal; the page is the
+  narrowest width at which the shelves fit in no more height, cut to the last shelf (relief
+  scene: 15,783 charts on 3072 x 3072 become 2,640 on 2368 x 2112, the same held-out PSNR).
 """
 
 from __future__ import annotations
