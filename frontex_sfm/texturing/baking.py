@@ -49,6 +49,7 @@ from .visibility import DepthMap
 
 RASTER_CHUNK = 32_768  # (face, texel row) pairs per rasterisation chunk
 SAMPLE_CHUNK = 65_536  # texels per sampling chunk (fixed: chunking never depends on the thread count)
+BIG_FACE = SAMPLE_CHUNK // 4  # texels from which a face's texels are chunked on their own
 UNSEEN_FILL = ("smooth", "flat", "mark")
 
 
@@ -493,6 +494,8 @@ class _PhotoMaps:
         """A function key -> per-texel column: np.repeat over ``counts`` (texels of each of the
         ``faces`` slice of ``self.faces``, in order) or a gather by the texels' ``face``."""
         if counts is not None:
+            if len(counts) == 1:  # one face: its values as scalars (the same arithmetic)
+                return lambda key: self.cols[key][faces][0]
             return lambda key: np.repeat(self.cols[key][faces], counts)
         r = self._rows(face)
         return lambda key: self.cols[key][r]
@@ -540,11 +543,16 @@ def _chunks(n: int):
 
 def _face_chunks(counts: np.ndarray):
     """Chunks of at most SAMPLE_CHUNK texels of runs of whole faces (``counts`` texels each,
-    consecutive): (texel slice, face slice, texels of each of those faces inside the chunk)."""
+    consecutive): (texel slice, face slice, texels of each of those faces inside the chunk).
+    A face of BIG_FACE texels or more has chunks of its own (its per-face values are then
+    scalars, :meth:`_PhotoMaps.expander`, not repeated per texel)."""
     ends = np.cumsum(counts)
     n = int(ends[-1]) if len(ends) else 0
+    big = np.flatnonzero(counts >= BIG_FACE)
+    bounds = np.unique(np.concatenate([[0, n], ends[big] - counts[big], ends[big]])).tolist()
     out = []
-    for sl in _chunks(n):
+    for sl in (slice(c0, min(c0 + SAMPLE_CHUNK, b)) for a, b in zip(bounds[:-1], bounds[1:])
+               for c0 in range(a, b, SAMPLE_CHUNK)):
         f0 = int(np.searchsorted(ends, sl.start, side="right"))
         f1 = int(np.searchsorted(ends, sl.stop - 1, side="right")) + 1
         part = counts[f0:f1].copy()
