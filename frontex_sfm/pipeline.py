@@ -90,7 +90,7 @@ def texture(scene: Scene, options: TextureOptions | None = None, **overrides) ->
     with timer.stage("atlas"):
         density = plan_density(views, vertices, faces, normals, areas, candidates.best,
                                texel_size=options.texel_size, max_page_size=options.max_page_size,
-                               max_pages=options.max_pages)
+                               max_pages=options.max_pages, threads=options.threads)
         texel_size = density.texel_size
         atlas = build_atlas(vertices, faces, normals, areas, candidates.best,
                             texels_per_unit=density.texels_per_unit, texel_size=texel_size,

@@ -29,6 +29,7 @@ from ..cameras.view import View, project_points
 from ..errors import FrontexError
 from ..progress import log
 from .atlas import PACKING_EFFICIENCY, UNSEEN_SCALE, proto_charts
+from .parallel import in_background
 
 CHART_QUANTILE = 0.75  # a chart is at full resolution on three quarters of its area
 STEPS_PER_OCTAVE = 4  # density buckets: 2^(k/4) texels per unit
@@ -204,25 +205,28 @@ def _median_texel_size(tpu: np.ndarray, areas: np.ndarray) -> float:
 
 def plan_density(views: list[View], vertices: np.ndarray, faces: np.ndarray, normals: np.ndarray,
                  areas: np.ndarray, label: np.ndarray, *, texel_size: float | str, max_page_size: int,
-                 max_pages: int) -> TexelDensity:
+                 max_pages: int, threads: int | None = None) -> TexelDensity:
     """Texels per unit of every face (see module docstring).
 
     Args:
         vertices: (V, 3) scene frame; faces: (F, 3); normals: (F, 3); areas: (F,) units^2;
         label: (F,) the photo that paints each face (-1 none).
         texel_size: "auto" or scene units per texel.
+        threads: with more than one (None: all cores), the charts are grouped on a thread of
+            their own while the photo densities are computed (the same result either way).
     """
     seen = label >= 0
     if not seen.any():
         raise FrontexError("No photo sees any face of the mesh, so no texel size can be chosen. "
                            "Check that the mesh and the cameras are in the same frame (align them "
                            "with control points: frontex check --write-aligned).")
+    grouped = in_background(proto_charts, faces, normals, label, threads=threads) if texel_size == "auto" else None
     density = photo_density(views, vertices, faces, label)
     seen &= density > 0
     charts = None
     if texel_size == "auto":
         mode = "per_chart"
-        charts = proto_charts(faces, normals, label)
+        charts = grouped()
         group = charts
         weight = np.where(seen, areas, 0.0) + 1e-300
         steps = _chart_steps(density, seen, weight, group)
