@@ -595,7 +595,7 @@ class _Baker:
         self.images: list[np.ndarray] = []  # per page (H, W, 3) uint8, painted by the threads
         self.colours: list[np.ndarray] | None = None  # per page (N, 3) float32 (seam blending only)
         self._edges: dict[int, np.ndarray] = {}
-        self.best_maps: list[dict[int, tuple]] = []  # per page: photo -> (u, v, footprint) of its clean best texels
+        self.best_maps: list[dict[int, list]] = []  # per page: photo -> (texels, (u, v, footprint)) of its clean best texels
         self.photo_seconds: dict[int, tuple[float, float]] = {}  # photo -> (decode, pyramid) seconds
 
     # ------------------------------------------------------------------ visibility pass
@@ -638,8 +638,8 @@ class _Baker:
     def test_best(self, v: int) -> list[tuple[np.ndarray, np.ndarray]]:
         """Rank 0: the texels whose face's best photo is v, per page: (seen, clean) (n,) bool.
         The photo coordinates and footprints of the clean ones (the texels photo v will paint)
-        are kept for the painting pass (``self.best_maps[p][v]``: (u, v, footprint) in the
-        order of the texels)."""
+        are kept for the painting pass (``self.best_maps[p][v]``: per chunk, the texels (a slice
+        where all are clean, else indices) and their (u, v, footprint))."""
         self._prepare_photo(v)
         out = []
         for p, page in enumerate(self.pages):
@@ -658,8 +658,11 @@ class _Baker:
                     seen[sl], clean[sl], uvf = self._depth_test(v, 0, maps, get, page.px[t], page.py[t], face,
                                                                 footprint=True)
                     mine = np.flatnonzero(clean[sl])
-                    kept.append(uvf if len(mine) == sl.stop - sl.start else tuple(a[mine] for a in uvf))
-            self.best_maps[p][v] = tuple(np.concatenate(parts) for parts in zip(*kept)) if kept else None
+                    if len(mine) == sl.stop - sl.start:
+                        kept.append((t, uvf))
+                    elif len(mine):
+                        kept.append((mine + t.start, tuple(a[mine] for a in uvf)))
+            self.best_maps[p][v] = kept
             out.append((seen, clean))
         return out
 
@@ -786,17 +789,12 @@ class _Baker:
         lut = self._lut(v)
         n_painted = 0
         for p, page in enumerate(self.pages):
-            view_of = self.view_of[p]
-            ts, fs = page.best_slice(v)
             idx_parts, colour_parts = [], []
-            kept = self.best_maps[p].pop(v, None)
-            if kept is not None and len(kept[0]):
-                # The texels photo v paints in its best slice: those the visibility pass found
-                # clean, with their photo coordinates and footprints from that pass.
-                mine = np.flatnonzero(view_of[ts] == v) + ts.start
-                for sl in _chunks(len(mine)):
-                    idx_parts.append(mine[sl])
-                    colour_parts.append(self._colours(v, pyramid, kept[0][sl], kept[1][sl], kept[2][sl], lut))
+            # The texels photo v paints in its best slice: those the visibility pass found
+            # clean, with their photo coordinates and footprints from that pass.
+            for idx, (u, vv, foot) in self.best_maps[p].pop(v, []):
+                idx_parts.append(idx)
+                colour_parts.append(self._colours(v, pyramid, u, vv, foot, lut))
             extra = self.extra[p].get(v)
             if extra is not None and len(extra):
                 maps = _PhotoMaps(view, self, np.unique(page.face[extra]))
@@ -812,7 +810,7 @@ class _Baker:
                     self.colours[p][idx] = col
                 else:  # photos paint disjoint texels: the threads write without a lock
                     np.put(_rows(self.images[p]), page.lin[idx], _rows(col))
-                n_painted += len(idx)
+                n_painted += len(col)
         if self.blend is not None:
             self.blend.sample(v, view, pyramid, self.depth_maps[v],
                               self.correction.apply if self.correction is not None else None)
