@@ -35,6 +35,28 @@ def _remap_raw(image: np.ndarray, x: np.ndarray, y: np.ndarray, interpolation: i
     return out.reshape(-1, image.shape[2])[:n]
 
 
+def _remap_at(image: np.ndarray, u: np.ndarray, v: np.ndarray, idx: np.ndarray | None, scale: np.float32 | None,
+              interpolation: int) -> np.ndarray:
+    """:func:`_remap_raw` at ``((u[idx] - 0.5) * scale, (v[idx] - 0.5) * scale)`` (``idx`` None:
+    all, ``scale`` None: 1), the coordinates computed straight into the padded map (the same
+    float32 operations as computing them first)."""
+    n = len(u) if idx is None else len(idx)
+    if n == 0:
+        return np.zeros((0, image.shape[2]), dtype=image.dtype)
+    rows = -(-n // _REMAP_COLS)
+    maps = []
+    for coord in (u, v):
+        m = np.empty(rows * _REMAP_COLS, dtype=np.float32)
+        head = m[:n]
+        np.subtract(coord if idx is None else coord[idx], np.float32(0.5), out=head)
+        if scale is not None:
+            np.multiply(head, scale, out=head)
+        m[n:] = 0.0
+        maps.append(m.reshape(rows, _REMAP_COLS))
+    out = cv2.remap(image, maps[0], maps[1], interpolation=interpolation, borderMode=cv2.BORDER_REPLICATE)
+    return out.reshape(-1, image.shape[2])[:n]
+
+
 def build_pyramid(image: np.ndarray, min_side: int = 8) -> list[np.ndarray]:
     """Gaussian pyramid, level 0 the photo; level L has pixel centres at (u - 0.5) / 2^L (OpenCV coords)."""
     levels = [image]
@@ -115,19 +137,16 @@ def sample_pyramid_parts(pyramid: list[np.ndarray], u: np.ndarray, v: np.ndarray
         level = np.clip(np.log2(foot), np.float32(0.0), np.float32(n_levels - 1))
     lo_r = level.astype(np.int32)  # floor: level >= 0
     frac = level - lo_r
-    base_rgb = _remap_raw(pyramid[0], u[base] - np.float32(0.5), v[base] - np.float32(0.5), cv2.INTER_CUBIC)
+    base_rgb = _remap_at(pyramid[0], u, v, base if len(rest) else None, None, cv2.INTER_CUBIC)
     rest_rgb = np.empty((len(rest), pyramid[0].shape[2]), dtype=np.float32)
     if len(rest) == 0:
         return base, base_rgb, rest, rest_rgb
     for L in np.unique(lo_r).tolist():
         at = np.flatnonzero(lo_r == L)
         sel = rest[at]
-        s0 = np.float32(0.5 ** L)
-        c0 = _remap(pyramid[L], (u[sel] - np.float32(0.5)) * s0, (v[sel] - np.float32(0.5)) * s0, cv2.INTER_CUBIC)
+        c0 = _remap_at(pyramid[L], u, v, sel, np.float32(0.5 ** L), cv2.INTER_CUBIC).astype(np.float32)
         if L + 1 < n_levels:
-            s1 = np.float32(0.5 ** (L + 1))
-            c1 = _remap(pyramid[L + 1], (u[sel] - np.float32(0.5)) * s1, (v[sel] - np.float32(0.5)) * s1,
-                        cv2.INTER_CUBIC)
+            c1 = _remap_at(pyramid[L + 1], u, v, sel, np.float32(0.5 ** (L + 1)), cv2.INTER_CUBIC).astype(np.float32)
             w = frac[at, None]
             rest_rgb[at] = c0 + (c1 - c0) * w
         else:
