@@ -216,7 +216,7 @@ def _merge_small_charts(normals: np.ndarray, chart: np.ndarray, pairs: np.ndarra
     cos = np.einsum("ij,ij->i", normals[movers], mean[t])
     worst = np.full(n_charts, np.inf)
     np.minimum.at(worst, chart[movers], cos)
-    target[worst < MERGE_COS] = -1
+    target[~(worst >= MERGE_COS)] = -1  # NaN (a degenerate face's normal) does not merge
     merged = int((target >= 0).sum())
     if merged == 0:
         return chart, 0
