@@ -164,63 +164,6 @@ def _rasterize(corner_texel: np.ndarray, face_ids: np.ndarray, size: tuple[int, 
     width, height = size
     runs = []
     code = np.full(width * height, -1, dtype=np.int32)
-    chunks = _row_chunks(_row_counts(corner_texel, height))
-
-    def spans(chunk):
-        """The chunk's inside texels (lin, face), its border texels (lin, face) and its touch runs."""
-        sl, rows = chunk
-        columns, y_lo = _edge_columns(corner_texel[sl], width, height)
-
-        def col(key):  # a per-face column, broadcast over the chunk's (face, texel row) pairs
-            return columns[key][:, None]
-
-        y2 = y_lo[:, None] + np.arange(rows, dtype=np.int64)  # (faces, rows)
-        yc = y2 + 0.5
-        qL = [col(f"qL{k}") for k in range(3)]
-        qU = [col(f"qU{k}") for k in range(3)]
-        out = []
-        for name in ("in", "touch"):
-            first = np.maximum(np.maximum(qL[0] * yc + col(f"rL{name}0"), qL[1] * yc + col(f"rL{name}1")),
-                               qL[2] * yc + col(f"rL{name}2"))
-            first = np.maximum(np.ceil(first, out=first), col("x0"))
-            last = np.minimum(np.minimum(qU[0] * yc + col(f"rU{name}0"), qU[1] * yc + col(f"rU{name}1")),
-                              qU[2] * yc + col(f"rU{name}2"))
-            last = np.minimum(np.floor(last, out=last), col("x1"))
-            last[(y2 < col("row0" + name)) | (y2 > col("row1" + name))] = -1.0
-            first, last = first.ravel(), last.ravel()
-            out.append((first.astype(np.int64), np.maximum(last, first - 1).astype(np.int64)))
-        (i0, i1), (t0, t1) = out
-        start = y2.ravel() * width
-        fid = np.repeat(face_ids[sl].astype(np.int32), rows)
-        inside = i1 >= i0
-        count = i1 - i0 + 1
-        inside_texels = (_expand_runs(start + i0, count), np.repeat(fid, count))
-        # The border runs on either side of the inside run (the whole touch run where no centre
-        # is inside).
-        n_left = np.maximum(np.where(inside, np.minimum(i0 - 1, t1), t1) - t0 + 1, 0)
-        right = np.maximum(i1 + 1, t0)
-        n_right = np.where(inside, np.maximum(t1 - right + 1, 0), 0)
-        border_texels = (np.concatenate([_expand_runs(start + t0, n_left), _expand_runs(start + right, n_right)]),
-                         np.concatenate([np.repeat(fid, n_left), np.repeat(fid, n_right)]))
-        return inside_texels, border_texels, (start + t0, np.maximum(t1 - t0 + 1, 0), fid)
-
-    border_texels = []
-    for inside, border, run in thread_map(spans, chunks, threads):
-        code[inside[0]] = inside[1]
-        border_texels.append(border)
-        runs.append(run)
-    # Border texels after all inside ones: a texel whose centre is inside some face keeps it; of
-    # the others, the last face whose square reaches them (in face order) takes them.
-    for lin, f in border_texels:
-        free = np.flatnonzero(code[lin] < 0)
-        code[lin[free]] = -2 - f[free]
-    return code, runs
-
-
-def _edge_columns(corner_texel: np.ndarray, width: int, height: int) -> tuple[dict, np.ndarray]:
-    """Per face of ``corner_texel`` (n, 3, 2) the (n,) columns the scanlines of :func:`_rasterize`
-    need (computed per chunk, on the chunk's thread), and the first row (int64) of each face's
-    bounding box."""
     # Per-face work on 1-D columns (corner k's x and y): numpy is slow along axes of length 3.
     px = [np.ascontiguousarray(corner_texel[:, k, 0], dtype=np.float64) for k in range(3)]
     py = [np.ascontiguousarray(corner_texel[:, k, 1], dtype=np.float64) for k in range(3)]
@@ -229,6 +172,7 @@ def _edge_columns(corner_texel: np.ndarray, width: int, height: int) -> tuple[di
     x_hi = np.clip(np.ceil(np.maximum(np.maximum(px[0], px[1]), px[2])), 0, width)
     y_lo = np.clip(np.floor(np.minimum(np.minimum(py[0], py[1]), py[2])), 0, height)
     y_hi = np.clip(np.ceil(np.maximum(np.maximum(py[0], py[1]), py[2])), 0, height)
+    ny = np.maximum(y_hi - y_lo, 0).astype(np.int64)
     # Edge k (corner k to k + 1) as d_k = a x + b y + c, positive inside, (a, b) a unit normal;
     # a texel square reaches m_k = (|a| + |b|) / 2 past the edge from its centre.
     ex = [px[(k + 1) % 3] - px[k] for k in range(3)]
@@ -263,33 +207,60 @@ def _edge_columns(corner_texel: np.ndarray, width: int, height: int) -> tuple[di
                 row_last[name] = np.where(flat & (b < 0), np.minimum(row_last[name], np.floor(y_edge)), row_last[name])
     for name in ("in", "touch"):
         columns["row0" + name], columns["row1" + name] = row_first[name], row_last[name]
-    return columns, y_lo.astype(np.int64)
+    y_lo = y_lo.astype(np.int64)
+    # Chunks of faces with at most RASTER_CHUNK rows in all (the temporaries stay in cache).
+    cum = np.cumsum(ny)
+    cuts = np.searchsorted(cum, np.arange(RASTER_CHUNK, int(cum[-1]) if len(cum) else 0, RASTER_CHUNK))
+    chunks = [idx for idx in np.split(np.arange(len(corner_texel)), np.unique(cuts)) if len(idx)]
 
+    def spans(idx):
+        """The chunk's inside texels (lin, face), its border texels (lin, face) and its touch runs."""
+        rows = ny[idx]
+        sl = slice(int(idx[0]), int(idx[-1]) + 1)
 
-def _row_counts(corner_texel: np.ndarray, height: int) -> np.ndarray:
-    """(Fp,) int64 texel rows the bounding box of each face (corner_texel (Fp, 3, 2)) meets."""
-    py = corner_texel[:, :, 1]
-    y_lo = np.clip(np.floor(py.min(axis=1)), 0, height)
-    y_hi = np.clip(np.ceil(py.max(axis=1)), 0, height)
-    return np.maximum(y_hi - y_lo, 0).astype(np.int64)
+        def col(key):  # a per-face column expanded to the chunk's (face, texel row) pairs
+            return np.repeat(columns[key][sl], rows)
 
+        y = np.arange(int(rows.sum()), dtype=np.int64) - np.repeat(np.cumsum(rows) - rows - y_lo[sl], rows)
+        yc = y + 0.5
+        qL = [col(f"qL{k}") for k in range(3)]
+        qU = [col(f"qU{k}") for k in range(3)]
+        out = []
+        for name in ("in", "touch"):
+            first = np.maximum(np.maximum(qL[0] * yc + col(f"rL{name}0"), qL[1] * yc + col(f"rL{name}1")),
+                               qL[2] * yc + col(f"rL{name}2"))
+            first = np.maximum(np.ceil(first, out=first), col("x0"))
+            last = np.minimum(np.minimum(qU[0] * yc + col(f"rU{name}0"), qU[1] * yc + col(f"rU{name}1")),
+                              qU[2] * yc + col(f"rU{name}2"))
+            last = np.minimum(np.floor(last, out=last), col("x1"))
+            last[(y < col("row0" + name)) | (y > col("row1" + name))] = -1.0
+            out.append((first.astype(np.int64), np.maximum(last, first - 1).astype(np.int64)))
+        (i0, i1), (t0, t1) = out
+        start = y * width
+        fid = np.repeat(face_ids[sl].astype(np.int32), rows)
+        inside = i1 >= i0
+        count = i1 - i0 + 1
+        inside_texels = (_expand_runs(start + i0, count), np.repeat(fid, count))
+        # The border runs on either side of the inside run (the whole touch run where no centre
+        # is inside).
+        n_left = np.maximum(np.where(inside, np.minimum(i0 - 1, t1), t1) - t0 + 1, 0)
+        right = np.maximum(i1 + 1, t0)
+        n_right = np.where(inside, np.maximum(t1 - right + 1, 0), 0)
+        border_texels = (np.concatenate([_expand_runs(start + t0, n_left), _expand_runs(start + right, n_right)]),
+                         np.concatenate([np.repeat(fid, n_left), np.repeat(fid, n_right)]))
+        return inside_texels, border_texels, (start + t0, np.maximum(t1 - t0 + 1, 0), fid)
 
-def _row_chunks(ny: np.ndarray) -> list[tuple[slice, int]]:
-    """Chunks (faces, rows) of consecutive faces with the same number of rows ``ny`` (Fp,)
-    each, at most RASTER_CHUNK (face, row) pairs per chunk (one face at least): each chunk is
-    one (faces, rows) grid, per-face values broadcast over its rows rather than repeated.
-    Faces in order of ``ny`` (within their photo, :func:`_page_texels`) make few chunks."""
-    if len(ny) == 0:
-        return []
-    cuts = np.concatenate([[0], np.flatnonzero(ny[1:] != ny[:-1]) + 1, [len(ny)]])
-    chunks = []
-    for a, b in zip(cuts[:-1].tolist(), cuts[1:].tolist()):
-        rows = int(ny[a])
-        if rows == 0:
-            continue
-        step = max(1, RASTER_CHUNK // rows)
-        chunks.extend((slice(c, min(c + step, b)), rows) for c in range(a, b, step))
-    return chunks
+    border_texels = []
+    for inside, border, run in thread_map(spans, chunks, threads):
+        code[inside[0]] = inside[1]
+        border_texels.append(border)
+        runs.append(run)
+    # Border texels after all inside ones: a texel whose centre is inside some face keeps it; of
+    # the others, the last face whose square reaches them (in face order) takes them.
+    for lin, f in border_texels:
+        free = np.flatnonzero(code[lin] < 0)
+        code[lin[free]] = -2 - f[free]
+    return code, runs
 
 
 def _owned_texels(code: np.ndarray, runs, threads: int | None = 1) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -425,9 +396,7 @@ class _Page:
 def _page_texels(atlas: Atlas, page_index: int, best: np.ndarray, n_views: int, threads: int | None = 1) -> _Page:
     size = atlas.page_sizes[page_index]
     on_page = np.flatnonzero(atlas.face_page == page_index)
-    # By best photo, then texel rows (the rasteriser's chunks, :func:`_row_chunks`), then face id.
-    ny = _row_counts(atlas.corner_texel[on_page], size[1])
-    on_page = on_page[np.lexsort((ny, best[on_page]))]
+    on_page = on_page[np.argsort(best[on_page], kind="stable")]  # by best photo, then face id
     code, runs = _rasterize(atlas.corner_texel[on_page], on_page.astype(np.int32), size, threads)
     lin, face, border = _owned_texels(code, runs, threads)
     del code, runs
