@@ -442,14 +442,14 @@ class _PhotoMaps:
         if self.pinhole:
             P = view.K @ np.concatenate([view.R, view.t[:, None]], axis=1)
             # (3, 3, n): the faces' rows of [A, A o + b], gathered once (not once per coefficient).
-            G = baker.G[:3].reshape(9, -1)[:, faces]
-            # One (3, 3) x (3, 3n) product: row i, block j is coefficient 3 i + j of every face.
-            C = (P[:, :3] @ G.reshape(3, -1)).reshape(3, 3, -1)
-            C[:, 2] += P[:, 3, None]
-            C = C.astype(np.float32)
+            # (3, 3, n): the faces' rows of [A, A o + b], gathered once (not once per coefficient).
+            # Elementwise, not a matrix product: BLAS would wake its thread pool, whose spinning
+            # costs more CPU than this (3 x 3 x 3 multiply-adds per face) takes.
+            G = baker.G[:3].reshape(9, -1)[:, faces].reshape(3, 3, -1)
             for i in range(3):
                 for j in range(3):
-                    self.cols[f"c{3 * i + j}"] = C[i, j]
+                    acc = P[i, 3] * (j == 2) + P[i, 0] * G[0, j] + P[i, 1] * G[1, j] + P[i, 2] * G[2, j]
+                    self.cols[f"c{3 * i + j}"] = acc.astype(np.float32)
         for key, value in (extra or {}).items():
             self.cols[key] = value[faces]
 

@@ -39,9 +39,11 @@ def edge_distance(view: View, depth_map: DepthMap, min_angle_cos: float = 0.1) -
     nearest pixel at a depth discontinuity (a large value where there is none)."""
     near = depth_map.near
     far = cv2.dilate(depth_map.depth, np.ones((3, 3), np.uint8), borderType=cv2.BORDER_REPLICATE)
-    # 255 away from discontinuities, 0 at them (the transform's zeros), in one OpenCV pass.
-    # Background (no hit) is +inf in both maps: far <= inf there, so never an edge itself.
-    away = cv2.compare(far, near * np.float32(1.0 + jump_threshold(view, depth_map, min_angle_cos)), cv2.CMP_LE)
-    if cv2.countNonZero(away) == away.size:
+    # 1 away from discontinuities, 0 at them (the transform's zeros): one comparison, its bools
+    # read as uint8 (numpy: cv2.compare here woke OpenCV's thread pool, whose spinning cost more
+    # CPU than the pass saves). Background (no hit) is +inf in both maps: far <= inf there, so
+    # never an edge itself.
+    away = np.less_equal(far, near * np.float32(1.0 + jump_threshold(view, depth_map, min_angle_cos)))
+    if away.all():
         return np.full(near.shape, np.float32(1e9))
-    return cv2.distanceTransform(away, cv2.DIST_L2, 3)
+    return cv2.distanceTransform(away.view(np.uint8), cv2.DIST_L2, 3)
