@@ -49,6 +49,7 @@ from .visibility import DepthMap
 
 RASTER_CHUNK = 32_768  # (face, texel row) pairs per rasterisation chunk
 SAMPLE_CHUNK = 65_536  # texels per sampling chunk (fixed: chunking never depends on the thread count)
+BIG_FACE = SAMPLE_CHUNK // 4  # texels from which a face's texels are chunked on their own
 UNSEEN_FILL = ("smooth", "flat", "mark")
 
 
@@ -90,14 +91,25 @@ def face_affine_maps(vertices: np.ndarray, faces: np.ndarray, corner_texel: np.n
     Returns:
         A: (F, 3, 2), b: (F, 3) (scene units per texel, scene units).
     """
-    X = vertices[faces]
-    E = np.stack([X[:, 1] - X[:, 0], X[:, 2] - X[:, 0]], axis=2)  # (F, 3, 2)
-    U = np.stack([corner_texel[:, 1] - corner_texel[:, 0], corner_texel[:, 2] - corner_texel[:, 0]], axis=2)
-    det = U[:, 0, 0] * U[:, 1, 1] - U[:, 0, 1] * U[:, 1, 0]
-    det = np.where(np.abs(det) > 1e-12, det, 1e-12)
-    U_inv = np.stack([np.stack([U[:, 1, 1], -U[:, 0, 1]], 1), np.stack([-U[:, 1, 0], U[:, 0, 0]], 1)], 1) / det[:, None, None]
-    A = E @ U_inv
-    b = X[:, 0] - np.einsum("fij,fj->fi", A, corner_texel[:, 0])
+    # On 1-D columns (numpy is slow along axes of length 2 and 3): A = E U^-1 with E the scene
+    # edge vectors and U = [[u1, u2], [v1, v2]] the texel edge vectors.
+    p = [[np.ascontiguousarray(corner_texel[:, k, d], dtype=np.float64) for d in range(2)] for k in range(3)]
+    u1, v1 = p[1][0] - p[0][0], p[1][1] - p[0][1]
+    u2, v2 = p[2][0] - p[0][0], p[2][1] - p[0][1]
+    det = u1 * v2 - u2 * v1
+    inv_det = 1.0 / np.where(np.abs(det) > 1e-12, det, 1e-12)
+    i00, i01, i10, i11 = v2 * inv_det, -u2 * inv_det, -v1 * inv_det, u1 * inv_det
+    A = np.empty((len(faces), 3, 2))
+    b = np.empty((len(faces), 3))
+    corner = [np.ascontiguousarray(faces[:, k]) for k in range(3)]
+    for d in range(3):
+        column = np.ascontiguousarray(vertices[:, d], dtype=np.float64)
+        x0 = column[corner[0]]
+        e1, e2 = column[corner[1]] - x0, column[corner[2]] - x0
+        a0 = e1 * i00 + e2 * i10
+        a1 = e1 * i01 + e2 * i11
+        A[:, d, 0], A[:, d, 1] = a0, a1
+        b[:, d] = x0 - (a0 * p[0][0] + a1 * p[0][1])
     return A, b
 
 
@@ -430,6 +442,9 @@ class _PhotoMaps:
         if self.pinhole:
             P = view.K @ np.concatenate([view.R, view.t[:, None]], axis=1)
             # (3, 3, n): the faces' rows of [A, A o + b], gathered once (not once per coefficient).
+            # (3, 3, n): the faces' rows of [A, A o + b], gathered once (not once per coefficient).
+            # Elementwise, not a matrix product: BLAS would wake its thread pool, whose spinning
+            # costs more CPU than this (3 x 3 x 3 multiply-adds per face) takes.
             G = baker.G[:3].reshape(9, -1)[:, faces].reshape(3, 3, -1)
             for i in range(3):
                 for j in range(3):
@@ -448,6 +463,8 @@ class _PhotoMaps:
         """A function key -> per-texel column: np.repeat over ``counts`` (texels of each of the
         ``faces`` slice of ``self.faces``, in order) or a gather by the texels' ``face``."""
         if counts is not None:
+            if len(counts) == 1:  # one face: its values as scalars (the same arithmetic)
+                return lambda key: self.cols[key][faces][0]
             return lambda key: np.repeat(self.cols[key][faces], counts)
         r = self._rows(face)
         return lambda key: self.cols[key][r]
@@ -495,11 +512,16 @@ def _chunks(n: int):
 
 def _face_chunks(counts: np.ndarray):
     """Chunks of at most SAMPLE_CHUNK texels of runs of whole faces (``counts`` texels each,
-    consecutive): (texel slice, face slice, texels of each of those faces inside the chunk)."""
+    consecutive): (texel slice, face slice, texels of each of those faces inside the chunk).
+    A face of BIG_FACE texels or more has chunks of its own (its per-face values are then
+    scalars, :meth:`_PhotoMaps.expander`, not repeated per texel)."""
     ends = np.cumsum(counts)
     n = int(ends[-1]) if len(ends) else 0
+    big = np.flatnonzero(counts >= BIG_FACE)
+    bounds = np.unique(np.concatenate([[0, n], ends[big] - counts[big], ends[big]])).tolist()
     out = []
-    for sl in _chunks(n):
+    for sl in (slice(c0, min(c0 + SAMPLE_CHUNK, b)) for a, b in zip(bounds[:-1], bounds[1:])
+               for c0 in range(a, b, SAMPLE_CHUNK)):
         f0 = int(np.searchsorted(ends, sl.start, side="right"))
         f1 = int(np.searchsorted(ends, sl.stop - 1, side="right")) + 1
         part = counts[f0:f1].copy()
@@ -509,24 +531,32 @@ def _face_chunks(counts: np.ndarray):
     return out
 
 
+def _face_maps(vertices: np.ndarray, faces: np.ndarray, corner_texel: np.ndarray):
+    """The per-face maps the passes share: A (F, 3, 2) and b (F, 3) of :func:`face_affine_maps`,
+    the faces' first corners o (two float32 (F,) columns) and G (4, 3, F), per face
+    ``[[A, A o + b], [0, 0, 1]]`` (texel offsets from o -> homogeneous scene point)."""
+    A, b = face_affine_maps(vertices, faces, corner_texel)
+    o = corner_texel[:, 0].astype(np.float32)
+    origin = (np.ascontiguousarray(o[:, 0]), np.ascontiguousarray(o[:, 1]))
+    G = np.zeros((4, 3, len(faces)))
+    G[:3, :2] = A.transpose(1, 2, 0)
+    G[:3, 2] = b.T + A[:, :, 0].T * origin[0].astype(np.float64) + A[:, :, 1].T * origin[1].astype(np.float64)
+    G[3, 2] = 1.0
+    return A, b, origin, G
+
+
 class _Baker:
     """The state shared by the two passes (see module docstring)."""
 
     def __init__(self, vertices, faces, atlas, candidates, views, depth_maps, depth_tolerance, min_angle_cos,
-                 correction, blend, strict):
+                 correction, blend, strict, maps=None):
+        """``maps``: :func:`_face_maps` of these faces (computed here when None)."""
         self.vertices, self.faces, self.atlas = vertices, faces, atlas
         self.candidates, self.views, self.depth_maps = candidates, views, depth_maps
         self.depth_tolerance, self.min_angle_cos = depth_tolerance, min_angle_cos
         self.correction, self.blend, self.strict = correction, blend, strict
-        self.A, self.b = face_affine_maps(vertices, faces, atlas.corner_texel)
-        o = atlas.corner_texel[:, 0].astype(np.float32)
-        self.origin = (np.ascontiguousarray(o[:, 0]), np.ascontiguousarray(o[:, 1]))
-        # (4, 3, F): per face [[A, A o + b], [0, 0, 1]] (texel offsets from o -> homogeneous scene point).
-        G = np.zeros((4, 3, len(faces)))
-        G[:3, :2] = self.A.transpose(1, 2, 0)
-        G[:3, 2] = (self.b + np.einsum("fij,fj->fi", self.A, o.astype(np.float64))).T
-        G[3, 2] = 1.0
-        self.G = G
+        self.A, self.b, self.origin, self.G = maps if maps is not None else _face_maps(vertices, faces,
+                                                                                      atlas.corner_texel)
         self.pages: list[_Page] = []
         self.view_of: list[np.ndarray] = []  # per page (N,) int16 photo painting each texel, -1 none
         self.extra: list[dict[int, np.ndarray]] = []  # per page: photo -> texels it paints outside its best slice
@@ -534,14 +564,17 @@ class _Baker:
         self.images: list[np.ndarray] = []  # per page (H, W, 3) uint8, painted by the threads
         self.colours: list[np.ndarray] | None = None  # per page (N, 3) float32 (seam blending only)
         self._edges: dict[int, np.ndarray] = {}
+        self.best_maps: list[dict[int, list]] = []  # per page: photo -> (texels, (u, v, footprint)) of its clean best texels
         self.photo_seconds: dict[int, tuple[float, float]] = {}  # photo -> (decode, pyramid) seconds
 
     # ------------------------------------------------------------------ visibility pass
-    def _depth_test(self, v: int, rank: int, maps: _PhotoMaps, get, px, py, face=None):
-        """(seen, seen away from a silhouette) (m,) bool of texels (px, py) in photo v."""
+    def _depth_test(self, v: int, rank: int, maps: _PhotoMaps, get, px, py, face=None, footprint: bool = False):
+        """(seen, seen away from a silhouette) (m,) bool of texels (px, py) in photo v; with
+        ``footprint`` also their (u, v, footprint) in photo v (float32 (m,) each, see
+        :meth:`_PhotoMaps.project`), which the painting pass then reuses."""
         view, dm = self.views[v], self.depth_maps[v]
         h, w = dm.depth.shape
-        u, vv, z, _ = maps.project(get, px, py, face=face)
+        u, vv, z, foot = maps.project(get, px, py, footprint=footprint, face=face)
         with np.errstate(invalid="ignore"):
             inside = (z > 0) & (u >= 0) & (u < view.width) & (vv >= 0) & (vv < view.height)
             ci = (u * np.float32(1.0 / dm.scale[0])).astype(np.int32)
@@ -551,6 +584,8 @@ class _Baker:
         cell = cj * np.int32(w) + ci
         seen = inside & (z * np.float32(1.0 - self.depth_tolerance) <= self._near[v][cell])
         clean = seen & (self._edges[v][cell] > get("margin"))
+        if footprint:
+            return seen, clean, (u, vv, foot)
         return seen, clean
 
     def _margin(self, v: int, rank: int, faces: np.ndarray) -> np.ndarray:
@@ -570,14 +605,18 @@ class _Baker:
             self._near[v] = self.depth_maps[v].reach.ravel()
 
     def test_best(self, v: int) -> list[tuple[np.ndarray, np.ndarray]]:
-        """Rank 0: the texels whose face's best photo is v, per page: (seen, clean) (n,) bool."""
+        """Rank 0: the texels whose face's best photo is v, per page: (seen, clean) (n,) bool.
+        The photo coordinates and footprints of the clean ones (the texels photo v will paint)
+        are kept for the painting pass (``self.best_maps[p][v]``: per chunk, the texels (a slice
+        where all are clean, else indices) and their (u, v, footprint))."""
         self._prepare_photo(v)
         out = []
-        for page in self.pages:
+        for p, page in enumerate(self.pages):
             ts, fs = page.best_slice(v)
             n = ts.stop - ts.start
             seen = np.zeros(n, dtype=bool)
             clean = np.zeros(n, dtype=bool)
+            kept = []
             if n:
                 faces = page.faces[fs]
                 maps = _PhotoMaps(self.views[v], self, faces, {"margin": self._margin(v, 0, faces)})
@@ -585,7 +624,14 @@ class _Baker:
                     get = maps.expander(part, fsl)
                     t = slice(ts.start + sl.start, ts.start + sl.stop)
                     face = page.face[t] if not maps.pinhole else None
-                    seen[sl], clean[sl] = self._depth_test(v, 0, maps, get, page.px[t], page.py[t], face)
+                    seen[sl], clean[sl], uvf = self._depth_test(v, 0, maps, get, page.px[t], page.py[t], face,
+                                                                footprint=True)
+                    mine = np.flatnonzero(clean[sl])
+                    if len(mine) == sl.stop - sl.start:
+                        kept.append((t, uvf))
+                    elif len(mine):
+                        kept.append((mine + t.start, tuple(a[mine] for a in uvf)))
+            self.best_maps[p][v] = kept
             out.append((seen, clean))
         return out
 
@@ -619,6 +665,7 @@ class _Baker:
         view_of = [np.full(len(p.lin), -1, dtype=np.int16) for p in self.pages]
         seen_any = [np.zeros(len(p.lin), dtype=bool) for p in self.pages]
         extra: list[dict[int, list[np.ndarray]]] = [{} for _ in self.pages]
+        self.best_maps = [{} for _ in self.pages]
         photos = [v for v in range(n_views) if any(p.texel_start[v + 2] > p.texel_start[v + 1] for p in self.pages)]
         for v, result in zip(photos, thread_map(self.test_best, photos, threads)):
             for p, (seen, clean) in enumerate(result):
@@ -711,23 +758,12 @@ class _Baker:
         lut = self._lut(v)
         n_painted = 0
         for p, page in enumerate(self.pages):
-            view_of = self.view_of[p]
-            ts, fs = page.best_slice(v)
             idx_parts, colour_parts = [], []
-            if ts.stop > ts.start:
-                maps = _PhotoMaps(view, self, page.faces[fs])
-                for sl, fsl, part in _face_chunks(page.counts[fs]):
-                    t = slice(ts.start + sl.start, ts.start + sl.stop)
-                    mine = np.flatnonzero(view_of[t] == v)
-                    if len(mine) == 0:
-                        continue
-                    face = page.face[t] if not maps.pinhole else None
-                    u, vv, _, foot = maps.project(maps.expander(part, fsl), page.px[t], page.py[t],
-                                                  footprint=True, face=face)
-                    if len(mine) < t.stop - t.start:
-                        u, vv, foot = u[mine], vv[mine], foot[mine]
-                    idx_parts.append(mine + t.start)
-                    colour_parts.append(self._colours(v, pyramid, u, vv, foot, lut))
+            # The texels photo v paints in its best slice: those the visibility pass found
+            # clean, with their photo coordinates and footprints from that pass.
+            for idx, (u, vv, foot) in self.best_maps[p].pop(v, []):
+                idx_parts.append(idx)
+                colour_parts.append(self._colours(v, pyramid, u, vv, foot, lut))
             extra = self.extra[p].get(v)
             if extra is not None and len(extra):
                 maps = _PhotoMaps(view, self, np.unique(page.face[extra]))
@@ -743,7 +779,7 @@ class _Baker:
                     self.colours[p][idx] = col
                 else:  # photos paint disjoint texels: the threads write without a lock
                     np.put(_rows(self.images[p]), page.lin[idx], _rows(col))
-                n_painted += len(idx)
+                n_painted += len(col)
         if self.blend is not None:
             self.blend.sample(v, view, pyramid, self.depth_maps[v],
                               self.correction.apply if self.correction is not None else None)
@@ -793,12 +829,16 @@ def bake(vertices: np.ndarray, faces: np.ndarray, atlas: Atlas, candidates: View
         cpu_seconds[part] = cpu_seconds.get(part, 0.0) + now[1] - clock[1]
         clock[:] = now
 
-    baker = _Baker(vertices, faces, atlas, candidates, views, depth_maps, depth_tolerance, min_angle_cos,
-                   correction, blend, strict)
+    # The faces' maps on a thread of their own while the pages are rasterised.
+    maps = in_background(_face_maps, vertices, faces, atlas.corner_texel, threads=threads)
     best = candidates.view[:, 0]
+    pages = []
     for page_index, size in enumerate(atlas.page_sizes):
         log.info("page %d/%d: rasterising %dx%d texels", page_index + 1, len(atlas.page_sizes), size[0], size[1])
-        baker.pages.append(_page_texels(atlas, page_index, best, len(views), threads))
+        pages.append(_page_texels(atlas, page_index, best, len(views), threads))
+    baker = _Baker(vertices, faces, atlas, candidates, views, depth_maps, depth_tolerance, min_angle_cos,
+                   correction, blend, strict, maps())
+    baker.pages = pages
     n_texels = sum(len(p.lin) for p in baker.pages)
     lap("rasterise")
     log.info("baking: %d chart texels; testing them against %d photo(s) (depth maps, silhouettes)",

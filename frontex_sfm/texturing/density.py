@@ -29,6 +29,7 @@ from ..cameras.view import View, project_points
 from ..errors import FrontexError
 from ..progress import log
 from .atlas import PACKING_EFFICIENCY, UNSEEN_SCALE, proto_charts
+from .parallel import in_background
 
 CHART_QUANTILE = 0.75  # a chart is at full resolution on three quarters of its area
 STEPS_PER_OCTAVE = 4  # density buckets: 2^(k/4) texels per unit
@@ -167,6 +168,35 @@ def _weighted_quantile_per_group(values: np.ndarray, weights: np.ndarray, group:
     return values[order][np.clip(np.minimum(pos, end), start, None)]
 
 
+def _density_step(density: np.ndarray) -> np.ndarray:
+    """Quarter-octave step of densities (> 0): the smallest k with 2^(k / STEPS_PER_OCTAVE) >= density."""
+    return np.ceil(np.log2(density) * STEPS_PER_OCTAVE - 1e-9)
+
+
+def _chart_steps(density: np.ndarray, seen: np.ndarray, weight: np.ndarray, group: np.ndarray) -> np.ndarray:
+    """(n_groups,) density step (:func:`_density_step`) of each group's weighted CHART_QUANTILE
+    of its seen faces' densities. The step is monotone in the density, so it is the same
+    quantile of the faces' steps, which take few values: a (group, step) histogram of the
+    weights and its running sums replace a sort of all faces. Groups no photo sees get a step
+    below every other (their faces are given a density of their own)."""
+    n_groups = int(group.max()) + 1
+    valid = seen & (density > 0)
+    if not valid.any():
+        return np.zeros(n_groups)
+    face_step = np.zeros(len(density), dtype=np.int64)
+    face_step[valid] = _density_step(density[valid]).astype(np.int64)
+    lo = int(face_step[valid].min()) - 1  # bin 0: faces without a density
+    n_bins = int(face_step[valid].max()) - lo + 1
+    if n_groups * n_bins > 50_000_000:  # a very wide range of densities: sort instead
+        chart = _weighted_quantile_per_group(np.where(seen, density, 0.0), weight, group, CHART_QUANTILE)
+        return _density_step(np.maximum(chart, 1e-300))
+    face_bin = np.where(valid, face_step - lo, 0)
+    hist = np.bincount(group * n_bins + face_bin, weight, n_groups * n_bins).reshape(n_groups, n_bins)
+    cum = np.cumsum(hist, axis=1)
+    first = np.argmax(cum >= CHART_QUANTILE * cum[:, -1:], axis=1)
+    return (first + lo).astype(np.float64)
+
+
 def _median_texel_size(tpu: np.ndarray, areas: np.ndarray) -> float:
     order = np.argsort(tpu, kind="stable")
     cum = np.cumsum(areas[order])
@@ -175,29 +205,31 @@ def _median_texel_size(tpu: np.ndarray, areas: np.ndarray) -> float:
 
 def plan_density(views: list[View], vertices: np.ndarray, faces: np.ndarray, normals: np.ndarray,
                  areas: np.ndarray, label: np.ndarray, *, texel_size: float | str, max_page_size: int,
-                 max_pages: int) -> TexelDensity:
+                 max_pages: int, threads: int | None = None) -> TexelDensity:
     """Texels per unit of every face (see module docstring).
 
     Args:
         vertices: (V, 3) scene frame; faces: (F, 3); normals: (F, 3); areas: (F,) units^2;
         label: (F,) the photo that paints each face (-1 none).
         texel_size: "auto" or scene units per texel.
+        threads: with more than one (None: all cores), the charts are grouped on a thread of
+            their own while the photo densities are computed (the same result either way).
     """
     seen = label >= 0
     if not seen.any():
         raise FrontexError("No photo sees any face of the mesh, so no texel size can be chosen. "
                            "Check that the mesh and the cameras are in the same frame (align them "
                            "with control points: frontex check --write-aligned).")
+    grouped = in_background(proto_charts, faces, normals, label, threads=threads) if texel_size == "auto" else None
     density = photo_density(views, vertices, faces, label)
     seen &= density > 0
     charts = None
     if texel_size == "auto":
         mode = "per_chart"
-        charts = proto_charts(faces, normals, label)
+        charts = grouped()
         group = charts
         weight = np.where(seen, areas, 0.0) + 1e-300
-        chart_tpu = _weighted_quantile_per_group(np.where(seen, density, 0.0), weight, group, CHART_QUANTILE)
-        steps = np.ceil(np.log2(np.maximum(chart_tpu, 1e-300)) * STEPS_PER_OCTAVE - 1e-9)
+        steps = _chart_steps(density, seen, weight, group)
         tpu = np.where(seen, 2.0 ** (steps[group] / STEPS_PER_OCTAVE), 0.0)
     else:
         mode = "fixed"
