@@ -22,7 +22,6 @@ from __future__ import annotations
 import argparse
 import hashlib
 import os
-import pickle
 import sys
 import tempfile
 import time
@@ -32,36 +31,22 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from bench_common import checked_mesh, cpu_seconds as _cpu  # noqa: E402
+from bench_common import cached, cpu_seconds as _cpu, front_state  # noqa: E402
 
 
 def prepare(ws: Path, state_dir: Path, threads: int | None):
     """Everything texture() computes before the atlas, cached."""
     from frontex_sfm.config.options import TextureOptions
     from frontex_sfm.texturing.seams import seam_steps
-    from frontex_sfm.texturing.view_selection import select_views
-    from frontex_sfm.texturing.visibility import render_depth_maps
 
-    path = state_dir / f"{ws.name}.reach.pkl"  # states cached before DepthMap.reach lack it
-    if path.is_file():
-        with open(path, "rb") as fh:
-            return pickle.load(fh)
-    scene, vertices, faces, areas, normals = checked_mesh(ws)
-    options = TextureOptions()
-    views = scene.views
-    depth_maps = render_depth_maps(vertices, faces, views, options.visibility_resolution, threads=threads)
-    candidates = select_views(views, depth_maps, vertices, faces, normals, areas, score=options.score,
-                              min_angle_cos=options.min_angle_cos, depth_tolerance=options.depth_tolerance,
-                              threads=threads)
-    candidates, correction, _ = seam_steps(views, depth_maps, vertices, faces, areas, candidates, options)
-    state = dict(vertices=vertices, faces=faces, areas=areas, normals=normals, views=views,
-                 depth_maps=depth_maps, candidates=candidates, correction=correction)
-    state_dir.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".tmp")
-    with open(tmp, "wb") as fh:
-        pickle.dump(state, fh, protocol=pickle.HIGHEST_PROTOCOL)
-    tmp.rename(path)
-    return state
+    def make() -> dict:
+        state = front_state(ws, threads)
+        state["candidates"], state["correction"], _ = seam_steps(
+            state["views"], state["depth_maps"], state["vertices"], state["faces"], state["areas"],
+            state["candidates"], TextureOptions())
+        return state
+
+    return cached(state_dir / f"{ws.name}.reach.pkl", make)  # states cached before DepthMap.reach lack it
 
 
 def run_once(state: dict, threads: int | None) -> dict:

@@ -19,7 +19,6 @@ from __future__ import annotations
 import argparse
 import hashlib
 import os
-import pickle
 import sys
 import tempfile
 import time
@@ -31,7 +30,7 @@ import numpy as np  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from bench_common import checked_mesh, cpu_seconds  # noqa: E402
+from bench_common import cached, cpu_seconds, front_state  # noqa: E402
 
 BUDGETS = {"relief": 0.7, "object": 0.3, "building": 0.05, "million": None}
 STEPS = {"sample_face_colours": "colours", "estimate_levelling": "levelling",
@@ -40,28 +39,7 @@ STEPS = {"sample_face_colours": "colours", "estimate_levelling": "levelling",
 
 def prepare(ws: Path, state_dir: Path):
     """The inputs of seam_steps (as texture() computes them), cached."""
-    from frontex_sfm.config.options import TextureOptions
-    from frontex_sfm.texturing.view_selection import select_views
-    from frontex_sfm.texturing.visibility import render_depth_maps
-
-    path = state_dir / f"{ws.name}.seams.pkl"
-    if path.is_file():
-        with open(path, "rb") as fh:
-            return pickle.load(fh)
-    scene, vertices, faces, areas, normals = checked_mesh(ws)
-    options = TextureOptions()
-    views = scene.views
-    maps = render_depth_maps(vertices, faces, views, options.visibility_resolution, threads=None)
-    candidates = select_views(views, maps, vertices, faces, normals, areas, score=options.score,
-                              min_angle_cos=options.min_angle_cos, depth_tolerance=options.depth_tolerance,
-                              threads=None)
-    state = dict(views=views, depth_maps=maps, vertices=vertices, faces=faces, areas=areas, candidates=candidates)
-    state_dir.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".tmp")
-    with open(tmp, "wb") as fh:
-        pickle.dump(state, fh, protocol=pickle.HIGHEST_PROTOCOL)
-    tmp.rename(path)
-    return state
+    return cached(state_dir / f"{ws.name}.seams.pkl", lambda: front_state(ws, threads=None))
 
 
 def digest(candidates, correction) -> str:
