@@ -254,6 +254,8 @@ def _direction_bin(normals: np.ndarray) -> np.ndarray:
         digit = np.where(keep, np.where(comp[axis] < 0, 0, 2), 1)  # -1, 0, +1 as 0, 1, 2
         index += weight * digit
     return index - (index > 13)  # (0, 0, 0), entry 13, is not a direction
+
+
 def _connected_charts(faces: np.ndarray, group: np.ndarray, pairs: np.ndarray | None = None) -> np.ndarray:
     """Chart id (F,) = connected component of faces with the same group key (``pairs``: the
     face adjacency, or some of it)."""

@@ -46,7 +46,15 @@ def entries_of(values: np.ndarray, n: int) -> Callable[[int], np.ndarray]:
     sort up front (a radix sort for 16-bit keys); both give the same indices."""
     if n <= FEW_VALUES:
         return lambda v: np.flatnonzero(values == v)
+    order, bounds = sorted_entries(values, n)
+    return lambda v: order[bounds[v]:bounds[v + 1]]
+
+
+def sorted_entries(values: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """For int values (N,) in [-1, n): ``order`` (N,), the indices sorted by value (stable, so
+    each value's indices ascending), and ``bounds`` (n + 1,), so the indices of value v are
+    ``order[bounds[v]:bounds[v + 1]]``. A radix sort for 16-bit keys."""
     key = values.astype(np.int16) if n < 2**15 else values
     order = np.argsort(key, kind="stable")
     bounds = np.searchsorted(key[order], np.arange(n + 1))
-    return lambda v: order[bounds[v]:bounds[v + 1]]
+    return order, bounds

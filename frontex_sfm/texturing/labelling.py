@@ -28,7 +28,7 @@ import maxflow
 import numpy as np
 
 from .adjacency import face_adjacency_edges
-from .grouping import unique_sorted
+from .grouping import sorted_entries, unique_sorted
 from .superfaces import build_superfaces, patch_faces
 from ..progress import log
 from .view_selection import ViewCandidates
@@ -85,12 +85,9 @@ class _Energy:
         """``column(None, alpha)`` for one photo alpha >= 0, and the faces that have it (sorted)
         with their flat entries f K + k: from one sort of all entries by photo (made on the first
         call), instead of K passes over all faces per photo."""
-        if self._photo_entries is None:
+        if self._photo_entries is None:  # each photo's entries in face order
             flat = self.view.ravel()
-            key = flat.astype(np.int16) if flat.max(initial=-1) < 2**15 else flat  # radix sort
-            order = np.argsort(key, kind="stable")  # each photo's entries in face order
-            bounds = np.searchsorted(key[order], np.arange(int(flat.max(initial=-1)) + 2))
-            self._photo_entries = (order, bounds)
+            self._photo_entries = sorted_entries(flat, int(flat.max(initial=-1)) + 1)
         order, bounds = self._photo_entries
         out = np.full(len(self.view), -1, dtype=np.int64)
         if alpha + 1 >= len(bounds):

@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from ..cameras.view import View, cam_to_img
+from ..cameras.view import View, cam_to_img, world_to_cam
 from ..progress import Progress
 from .parallel import thread_map
 from .zbuffer import ZBuffer
@@ -441,12 +441,7 @@ def points_visible(
         uv: (N, 2) pixel coordinates in the photo (NaN behind the camera).
     """
     if uv is None:
-        # world_to_cam's R X + t, with t added column by column (an (N, 3) broadcast runs a
-        # numpy loop of length 3 per point, 3x the product's cost): the same values.
-        cam = np.asarray(points, dtype=np.float64).reshape(-1, 3) @ view.R.T
-        t = view.t
-        for k in range(3):
-            cam[:, k] += t[k]
+        cam = world_to_cam(view, points)
         z = cam[:, 2]
         uv, _ = cam_to_img(view.camera, cam)
     elif z is None:
