@@ -21,7 +21,8 @@ from .progress import StageTimer, log
 from .report.evidence import TexturingEvidence
 from .report.provenance import provenance
 from .scene import Scene, load_scene
-from .texturing.atlas import build_atlas
+from .texturing import xatlas_process
+from .texturing.atlas import build_atlas, uses_xatlas
 from .texturing.baking import bake
 from .texturing.density import plan_density
 from .texturing.seams import seam_steps
@@ -74,6 +75,9 @@ def texture(scene: Scene, options: TextureOptions | None = None, **overrides) ->
                         dropped, summary["nan_faces"], summary["degenerate_faces"], summary["duplicate_faces"])
         if summary["non_manifold_edges"]:
             log.warning("mesh: %d non-manifold edges (textured anyway)", summary["non_manifold_edges"])
+    # xatlas runs in a child process: its interpreter starts while the stages before the atlas run.
+    xatlas_child = (xatlas_process.start() if uses_xatlas(len(faces), options.chart_strategy, options.xatlas_max_faces)
+                    else None)
     with timer.stage("visibility"):
         depth_renderer = DepthRenderer(vertices, faces)
         depth_maps = render_depth_maps(vertices, faces, views, options.visibility_resolution,
@@ -96,7 +100,7 @@ def texture(scene: Scene, options: TextureOptions | None = None, **overrides) ->
                             texels_per_unit=density.texels_per_unit, texel_size=texel_size,
                             max_page_size=options.max_page_size, gutter=options.gutter,
                             strategy=options.chart_strategy, xatlas_max_faces=options.xatlas_max_faces,
-                            charts=density.charts)
+                            charts=density.charts, xatlas_child=xatlas_child)
         log.info("atlas: %d charts on %d page(s) of %dx%d, %.4g-%.4g units per texel (%s)", atlas.num_charts,
                  len(atlas.page_sizes), *atlas.page_sizes[0], *density.texel_size_range, atlas.strategy)
     with timer.stage("baking"):

@@ -10,8 +10,9 @@ glTF uv = texel / page size.
 Strategies (``chart_strategy``):
 
 * ``xatlas``: xatlas computes charts and packs them (best charts; about 10 s per 80k faces).
-  Faces of each density go in as a mesh of their own, scaled by their density over the
-  reference density given to xatlas's packer, so xatlas's charts never mix densities.
+  Faces of each density are scaled by their density over the reference density given to
+  xatlas's packer and share no vertex with other densities, so xatlas's charts never mix
+  densities. All go in as one xatlas mesh (several meshes crash xatlas 0.0.11, see run()).
 * ``front_planes``: for dense meshes. Faces sharing the chosen photo and a normal direction bin
   (26 directions, so normals in a chart stay within about 25 degrees of each other) form
   connected charts; each chart is laid flat on its own front plane (the plane of its mean
@@ -34,6 +35,8 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
 from ..errors import FrontexError
+from ..progress import log
+from . import xatlas_process
 from .adjacency import face_adjacency
 
 PACKING_EFFICIENCY = 0.6  # fraction of a page charts fill, for sizing; measured 0.6-0.8
@@ -84,80 +87,92 @@ class Atlas:
 
 # ----------------------------------------------------------------------------------- xatlas
 def xatlas_charts(vertices: np.ndarray, faces: np.ndarray, texels_per_unit: np.ndarray, max_page_size: int,
-                  gutter: int, texel_size: float) -> Atlas:
+                  gutter: int, texel_size: float, child: xatlas_process.XatlasChild | None = None) -> Atlas:
     """Charts and packing by xatlas, each face at its density ``texels_per_unit`` (F,).
 
-    Faces of one density go in as one xatlas mesh scaled by ``density / reference`` (the packer
-    runs at the reference density ``1 / texel_size``), so each chart keeps its faces' density;
-    faces no photo sees come at a low density (density.py) and are filled from their neighbours.
-    """
-    import xatlas
+    Faces of each density are scaled by ``density / reference`` (the packer runs at the reference
+    density ``1 / texel_size``) and share no vertex with faces of another density, so each chart
+    keeps its faces' density; faces no photo sees come at a low density (density.py) and are
+    filled from their neighbours. xatlas runs in a child process (xatlas_process.py); ``child``
+    is one started early.
 
+    Raises:
+        xatlas_process.XatlasFailed: the child died or hung on every attempt.
+    """
     tpu = 1.0 / float(texel_size)
     levels, level_of_face = np.unique(texels_per_unit, return_inverse=True)
-    parts = [(np.flatnonzero(level_of_face == k), float(levels[k] / tpu)) for k in range(len(levels))]
     areas = 0.5 * np.linalg.norm(np.cross(vertices[faces[:, 1]] - vertices[faces[:, 0]],
                                           vertices[faces[:, 2]] - vertices[faces[:, 0]]), axis=1)
     needed = float(np.sum(areas * texels_per_unit ** 2)) / PACKING_EFFICIENCY
-    meshes = []
-    centre = vertices.mean(axis=0)
-    for idx, scale in parts:
-        used, local_faces = np.unique(faces[idx], return_inverse=True)
-        # xatlas works in float32: shift to the centroid so survey coordinates keep their precision.
-        local = ((vertices[used] - centre) * scale).astype(np.float32)
-        meshes.append((idx, used, local, local_faces.reshape(-1, 3).astype(np.uint32)))
-
-    def run(resolution: int):
-        atlas = xatlas.Atlas()
-        for _, _, local, local_faces in meshes:
-            atlas.add_mesh(local, local_faces)
-        pack_options = xatlas.PackOptions()
-        pack_options.padding = int(gutter)
-        pack_options.texels_per_unit = float(tpu)
-        pack_options.bilinear = True
-        pack_options.rotate_charts = True
-        pack_options.create_image = False
-        pack_options.resolution = resolution
-        atlas.generate(xatlas.ChartOptions(), pack_options)
-        return atlas
+    positions, local_faces, order, used = _one_mesh_per_density(vertices, faces, level_of_face, levels / tpu)
 
     # One page of the size the charts need when they fit, else fixed-size pages.
-    atlas = run(0 if needed < 0.8 * max_page_size ** 2 else int(max_page_size))
-    if atlas.width > max_page_size or atlas.height > max_page_size:
-        atlas = run(int(max_page_size))
-    size = np.array([atlas.width, atlas.height], dtype=np.float64)
+    fits = needed < 0.8 * max_page_size ** 2
+    result = xatlas_process.charts(
+        positions, local_faces, max_page_size=max_page_size, child=child,
+        resolutions=[0, int(max_page_size)] if fits else [int(max_page_size)],
+        pack_options={"padding": int(gutter), "texels_per_unit": float(tpu), "bilinear": True,
+                      "rotate_charts": True, "create_image": False})
+    size = np.array([result.width, result.height], dtype=np.float64)
+    indices = np.asarray(result.indices, dtype=np.int64)
+    if indices.shape != (len(faces), 3):
+        raise RuntimeError(f"xatlas returned {len(indices)} faces for {len(faces)}")
     corner = np.zeros((len(faces), 3, 2))
     atlas_faces = np.zeros((len(faces), 3), dtype=np.int64)
     face_page = np.zeros(len(faces), dtype=np.int64)
-    chart_key = np.zeros(len(faces), dtype=np.int64)
-    sources = []
-    n_vertices = 0
-    for mesh_index, (idx, used, _, _) in enumerate(meshes):
-        vmapping, indices, uvs = atlas[mesh_index]
-        if len(indices) != len(idx):
-            raise RuntimeError(f"xatlas returned {len(indices)} faces for {len(idx)}")
-        indices = np.asarray(indices, dtype=np.int64)
-        page_of_vertex, chart_of_vertex = atlas.get_mesh_vertex_assignment(mesh_index)
-        corner[idx] = np.asarray(uvs, dtype=np.float64)[indices] * size
-        atlas_faces[idx] = indices + n_vertices
-        face_page[idx] = np.asarray(page_of_vertex, dtype=np.int64)[indices[:, 0]]
-        chart = np.asarray(chart_of_vertex, dtype=np.int64)[indices[:, 0]]
-        # Chart ids in xatlas restart per page and per mesh: make them global.
-        chart_key[idx] = (mesh_index * (atlas.atlas_count + 1) + face_page[idx]) * 2 ** 32 + chart
-        sources.append(used[np.asarray(vmapping, dtype=np.int64)])
-        n_vertices += len(vmapping)
+    corner[order] = np.asarray(result.uvs, dtype=np.float64)[indices] * size
+    atlas_faces[order] = indices
+    face_page[order] = np.asarray(result.page_of_vertex, dtype=np.int64)[indices[:, 0]]
+    # Chart ids in xatlas restart per page: make them global.
+    chart_key = face_page * 2 ** 32
+    chart_key[order] += np.asarray(result.chart_of_vertex, dtype=np.int64)[indices[:, 0]]
     _, chart_global = np.unique(chart_key, return_inverse=True)
     return Atlas(
         corner_texel=corner,
         face_page=face_page,
-        page_sizes=[(int(atlas.width), int(atlas.height))] * int(atlas.atlas_count),
-        vertex_source=np.concatenate(sources),
+        page_sizes=[(result.width, result.height)] * result.pages,
+        vertex_source=used[np.asarray(result.vmapping, dtype=np.int64)],
         atlas_faces=atlas_faces,
         chart_of_face=chart_global.astype(np.int64),
         texel_size=float(texel_size),
         strategy="xatlas",
         texels_per_unit=np.asarray(texels_per_unit, dtype=np.float64),
     )
+
+
+def _one_mesh_per_density(vertices: np.ndarray, faces: np.ndarray, level_of_face: np.ndarray,
+                          scales: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """All faces as one xatlas mesh in which faces of different densities share no vertex.
+
+    Faces of density level k keep their own copy of their vertices, scaled by ``scales[k]``
+    (density over the packer's reference density) and moved along x clear of the other levels,
+    so xatlas (which welds colocal vertices) can never grow a chart across two densities.
+
+    Args:
+        vertices: (V, 3) scene coordinates; faces: (F, 3); level_of_face: (F,) in [0, K);
+        scales: (K,) float.
+    Returns:
+        positions (V', 3) float32, local_faces (F, 3) uint32 over them, in the face order
+        ``order`` (F,) (faces level by level), and ``used`` (V',) the mesh vertex of each position.
+    """
+    # xatlas works in float32: shift to the centroid so survey coordinates keep their precision.
+    centre = vertices.mean(axis=0)
+    order = np.argsort(level_of_face, kind="stable")
+    parts_used, parts_pos, parts_faces = [], [], []
+    start_x, n_used = 0.0, 0
+    for k, scale in enumerate(np.asarray(scales, dtype=np.float64)):
+        idx = order[level_of_face[order] == k]
+        used, local = np.unique(faces[idx], return_inverse=True)
+        pos = (vertices[used] - centre) * scale
+        lo, hi = pos[:, 0].min(), pos[:, 0].max()
+        pos[:, 0] += start_x - lo
+        start_x += (hi - lo) + max(1.0, hi - lo)  # a gap at least as wide as the part
+        parts_used.append(used)
+        parts_pos.append(pos)
+        parts_faces.append(local.reshape(-1, 3) + n_used)
+        n_used += len(used)
+    positions = np.concatenate(parts_pos).astype(np.float32)
+    return positions, np.concatenate(parts_faces).astype(np.uint32), order, np.concatenate(parts_used)
 
 
 # ----------------------------------------------------------------------------- front planes
@@ -433,9 +448,14 @@ def front_plane_charts(vertices, faces, normals, areas, label, texels_per_unit, 
     )
 
 
+def uses_xatlas(num_faces: int, strategy: str, xatlas_max_faces: int) -> bool:
+    """Whether :func:`build_atlas` calls xatlas for a mesh of ``num_faces`` faces."""
+    return strategy == "xatlas" or (strategy == "auto" and num_faces <= xatlas_max_faces)
+
+
 def build_atlas(vertices, faces, normals, areas, label, *, texels_per_unit: np.ndarray, texel_size: float,
                 max_page_size: int, gutter: int, strategy: str = "auto", xatlas_max_faces: int = 50000,
-                charts: np.ndarray | None = None) -> Atlas:
+                charts: np.ndarray | None = None, xatlas_child: xatlas_process.XatlasChild | None = None) -> Atlas:
     """Charts + packing with the chosen strategy (see module docstring).
 
     Args:
@@ -444,11 +464,17 @@ def build_atlas(vertices, faces, normals, areas, label, *, texels_per_unit: np.n
         texels_per_unit: (F,) density of every face (density.py: constant over the faces of
             one :func:`proto_charts` group). texel_size: the reference texel size, for the record.
         charts: optional (F,) :func:`proto_charts` of these faces (already computed by density.py).
+        xatlas_child: a child process started early (:func:`uses_xatlas`) for xatlas.
+
+    When xatlas fails on every attempt (xatlas_process.py) the charts are front planes, with a
+    warning: a mesh that crashes xatlas still gets its texture.
     """
     texels_per_unit = np.asarray(texels_per_unit, dtype=np.float64)
-    if strategy == "auto":
-        strategy = "xatlas" if len(faces) <= xatlas_max_faces else "front_planes"
-    if strategy == "xatlas":
-        return xatlas_charts(vertices, faces, texels_per_unit, max_page_size, gutter, texel_size)
+    if uses_xatlas(len(faces), strategy, xatlas_max_faces):
+        try:
+            return xatlas_charts(vertices, faces, texels_per_unit, max_page_size, gutter, texel_size, xatlas_child)
+        except xatlas_process.XatlasFailed as exc:
+            log.warning("atlas: xatlas failed (%s); the charts are front planes instead (chart_strategy "
+                        "front_planes, which skips xatlas)", exc)
     return front_plane_charts(vertices, faces, normals, areas, label, texels_per_unit, max_page_size, gutter,
                               texel_size, charts)
