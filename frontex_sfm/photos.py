@@ -18,11 +18,16 @@
   ``IMREAD_REDUCED_COLOR_k``); OpenCV's direct RGB output spares Pillow's copy out of its own
   image memory (12 MP: ~40 ms instead of ~105 ms). Other formats through OpenCV. EXIF
   orientation is ignored everywhere, as COLMAP does.
+* **Decoded once** (:func:`keeping_decodes`): within a texturing run, a photo the seam steps
+  decoded at full size (:func:`read_reduced` with factor 1) is kept, up to a byte budget, and
+  handed to baking's :func:`read_photo` of the same file instead of a second decode.
 """
 
 from __future__ import annotations
 
+import functools
 import os
+import threading
 from functools import lru_cache
 from pathlib import Path
 
@@ -240,7 +245,8 @@ def _decode_opencv(path: Path, factor: int) -> np.ndarray:
 
 
 def read_photo(view: View) -> np.ndarray:
-    """The view's photo as (H, W, 3) uint8 RGB, checked against the camera's size.
+    """The view's photo as (H, W, 3) uint8 RGB, checked against the camera's size; the decode
+    kept by an earlier :func:`read_reduced` of the run when there is one (:func:`keeping_decodes`).
 
     Raises:
         PhotoError: naming the photo: missing, unreadable, truncated or damaged, wrong size.
@@ -249,7 +255,9 @@ def read_photo(view: View) -> np.ndarray:
     if path is None or not Path(path).is_file():
         raise PhotoError(f"photo {view.name}: file {path} not found.")
     try:
-        image = decode(path)
+        image = _kept.take(path)
+        if image is None:
+            image = decode(path)
     except PhotoError as exc:
         raise PhotoError(f"photo {view.name}: {exc}") from None
     if image.shape[1] != view.width or image.shape[0] != view.height:
@@ -273,4 +281,116 @@ def read_reduced(view: View, factor: int) -> np.ndarray | None:
         if factor == 1 or abs(image.shape[0] * factor - view.height) > factor \
                 or abs(image.shape[1] * factor - view.width) > factor:
             return None
+    if factor == 1 and _kept.keep(view.image_path, image):
+        # the kept array goes to read_photo; this caller gets a read-only view of it, so
+        # nothing it does can change what baking reads
+        image = image.view()
+        image.flags.writeable = False
     return image
+
+
+# ----------------------------------------------------------------------------------------------
+# Decoded once
+
+#: Bytes of decoded photos a run keeps for their second read: the benchmark scenes' full-size
+#: photos fit (object: 24 x 1.1 MP = 78 MB); a run of 12 MP photos keeps about 7 (their seam
+#: steps read them reduced, at 1/4, which are not kept). The peak memory it adds is at most this.
+KEEP_BYTES = 256 << 20
+
+
+class DecodeKeeper:
+    """Decoded photos kept from one read of a file for the next (thread-safe).
+
+    An image is kept only while the bytes kept stay within ``budget``; one that does not fit is
+    not kept (the earlier ones stay: the photos are read in the same order by both steps, so
+    keeping the first ones serves as many second reads as the budget allows, where dropping
+    the oldest would serve none). :meth:`take` hands the image over and forgets it. Files are
+    told apart by real path, device, inode, size and modification time, so a file changed in
+    between is decoded again. Only while a :func:`keeping_decodes` scope is open does it keep
+    anything; when the last scope closes everything kept is dropped.
+    """
+
+    def __init__(self, budget: int = KEEP_BYTES) -> None:
+        self.budget = int(budget)
+        self._images: dict[tuple, np.ndarray] = {}
+        self._bytes = 0
+        self._scopes = 0
+        self._lock = threading.Lock()
+
+    @property
+    def bytes_kept(self) -> int:
+        return self._bytes
+
+    def __len__(self) -> int:
+        return len(self._images)
+
+    @staticmethod
+    def _key(path: str | Path) -> tuple | None:
+        try:
+            real = os.path.realpath(path)
+            st = os.stat(real)
+        except OSError:
+            return None
+        return real, st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns
+
+    def keep(self, path: str | Path, image: np.ndarray) -> bool:
+        """Keep ``image`` (the decode of ``path``) if a scope is open and it fits; whether kept."""
+        if not self._scopes or image.nbytes > self.budget:
+            return False
+        key = self._key(path)
+        if key is None:
+            return False
+        with self._lock:
+            if not self._scopes:
+                return False
+            old = self._images.pop(key, None)
+            if old is not None:
+                self._bytes -= old.nbytes
+            if self._bytes + image.nbytes > self.budget:
+                return False
+            self._images[key] = image
+            self._bytes += image.nbytes
+            return True
+
+    def take(self, path: str | Path) -> np.ndarray | None:
+        """The image kept for ``path`` (then forgotten here), or None."""
+        if not self._images:
+            return None
+        key = self._key(path)
+        with self._lock:
+            image = self._images.pop(key, None) if key is not None else None
+            if image is not None:
+                self._bytes -= image.nbytes
+            return image
+
+    def open(self) -> None:
+        with self._lock:
+            self._scopes += 1
+
+    def close(self) -> None:
+        with self._lock:
+            self._scopes -= 1
+            if self._scopes == 0:
+                self._images.clear()
+                self._bytes = 0
+
+
+_kept = DecodeKeeper()
+
+
+def keeping_decodes(fn):
+    """Decorator: while ``fn`` runs, full-size decodes of :func:`read_reduced` are kept for
+    :func:`read_photo` (:class:`DecodeKeeper`, at most :data:`KEEP_BYTES`); dropped after.
+
+    The pixels are those of a fresh decode, so results do not change, whatever the threads.
+    """
+
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        _kept.open()
+        try:
+            return fn(*args, **kwargs)
+        finally:
+            _kept.close()
+
+    return wrapper

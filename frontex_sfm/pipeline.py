@@ -17,6 +17,7 @@ from .config.options import TextureOptions
 from .errors import FrontexError
 from .mesh.clean import check_mesh, require_faces
 from .outputs import check_output_dir, write_json_atomic, write_outputs
+from .photos import keeping_decodes
 from .progress import StageTimer, log
 from .report.evidence import TexturingEvidence
 from .report.provenance import provenance
@@ -36,6 +37,7 @@ MIN_SEEN_FRACTION = 0.05  # below this share of faces seen, the mesh is probably
 MIN_COVERAGE = 0.005  # ... or when it covers less than this share of every photo
 
 
+@keeping_decodes  # the seam steps' full-size decodes go on to baking (photos.DecodeKeeper)
 def texture(scene: Scene, options: TextureOptions | None = None, **overrides) -> TexturedMesh:
     """Texture the scene's mesh from its photos.
 
