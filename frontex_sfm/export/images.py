@@ -3,16 +3,19 @@
 from __future__ import annotations
 
 import hashlib
+import os
 import threading
 from collections import OrderedDict
 from collections.abc import Sequence
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
+from pathlib import Path
 
 import cv2
 import numpy as np
 
 from ..errors import FrontexError
+from ._files import write_atomic
 
 # zlib level 3: on noisy photo atlases higher levels barely shrink the file but cost time
 # (an 8192 x 8192 page is ~200 MB of pixels). With the RLE strategy the level hardly matters.
@@ -59,16 +62,22 @@ def _format(image_format: str) -> tuple[str, str]:
     raise FrontexError(f"image_format {image_format!r} is not supported. Use 'png' or 'jpeg'.")
 
 
-def encode_page(rgb: np.ndarray, image_format: str = "png", jpeg_quality: int = 90) -> EncodedImage:
+def encode_page(rgb: np.ndarray, image_format: str = "png", jpeg_quality: int = 90, *,
+                keep: bool = True) -> EncodedImage:
     """Encode an (H, W, 3) uint8 RGB page as PNG (lossless) or baseline JPEG of ``jpeg_quality`` (1-100).
 
     The bytes carry no timestamp or other metadata, so they depend only on the pixels and options.
+    With ``keep`` the result is kept (and looked up) by a digest of the pixels, for the next
+    writer of the same page; :class:`EncodedPages`, which holds its pages itself, skips that
+    digest (a pass over the page: 0.03 s for 3072 x 3072).
     """
     mime, ext = _format(image_format)
     page = np.asarray(rgb)
     if page.dtype != np.uint8 or page.ndim != 3 or page.shape[2] != 3 or page.shape[0] < 1 or page.shape[1] < 1:
         raise ValueError(f"an atlas page must be (H, W, 3) uint8 RGB, got {page.shape} {page.dtype}")
     page = np.ascontiguousarray(page)
+    if not keep:
+        return _encode(page, mime, ext, jpeg_quality)
     key = (hashlib.blake2b(page.data, digest_size=20).hexdigest(), page.shape, mime,
            int(jpeg_quality) if mime == "image/jpeg" else None)
     with _cache_lock:
@@ -84,7 +93,7 @@ def encode_page(rgb: np.ndarray, image_format: str = "png", jpeg_quality: int = 
 
 
 def _encode(page: np.ndarray, mime: str, ext: str, jpeg_quality: int) -> EncodedImage:
-    bgr = np.ascontiguousarray(page[:, :, ::-1])  # OpenCV encodes BGR
+    bgr = cv2.cvtColor(page, cv2.COLOR_RGB2BGR)  # OpenCV encodes BGR (the same bytes as a [..., ::-1] copy, 10x faster)
     if mime == "image/png":
         # Run-length matches after PNG's row filters: on atlas pages (and photos) both faster
         # and smaller than zlib's default strategy (2752^2 relief page: 0.22 s, 4.5 MB against
@@ -111,11 +120,12 @@ class EncodedPages(Sequence):
                  threads: int = 1) -> None:
         _format(image_format)  # a bad format is refused here, not on a worker
         self._pool = None
+        self._written: dict[str, tuple[int, int]] = {}  # real path -> (page, bytes) this object wrote
         if threads <= 1 or not pages:
-            self._items = [encode_page(p, image_format, jpeg_quality) for p in pages]
+            self._items = [encode_page(p, image_format, jpeg_quality, keep=False) for p in pages]
             return
         self._pool = ThreadPoolExecutor(max_workers=min(threads, len(pages)), thread_name_prefix="frontex-png")
-        self._items = [self._pool.submit(encode_page, p, image_format, jpeg_quality) for p in pages]
+        self._items = [self._pool.submit(encode_page, p, image_format, jpeg_quality, keep=False) for p in pages]
 
     def __getitem__(self, k):
         item = self._items[k]
@@ -124,9 +134,35 @@ class EncodedPages(Sequence):
     def __len__(self) -> int:
         return len(self._items)
 
+    def write(self, k: int, path: Path) -> Path:
+        """Write page ``k``'s file at ``path`` (atomically), unless these pages already wrote it
+        there: VRML97 and OBJ of one model name the same ``<stem>_page<k>`` file, whose bytes
+        are then written once."""
+        data = self[k].data
+        key = os.path.realpath(path)
+        try:
+            if self._written.get(key) == (k, len(data)) and os.path.getsize(key) == len(data):
+                return Path(path)
+        except OSError:
+            pass
+        write_atomic(path, data)
+        self._written[key] = (k, len(data))
+        return Path(path)
+
     def __enter__(self) -> "EncodedPages":
         return self
 
     def __exit__(self, *exc) -> None:
         if self._pool is not None:
             self._pool.shutdown(wait=True, cancel_futures=True)
+
+
+def write_page_image(path: Path, k: int, pages: Sequence[np.ndarray], encoded, image_format: str,
+                     jpeg_quality: int) -> Path:
+    """Write atlas page ``k`` (of ``pages``) as an image file at ``path``: from ``encoded`` when
+    given (an :class:`EncodedPages` writes each file once, see :meth:`EncodedPages.write`; a
+    plain list of EncodedImage is written as it is), else encoded here."""
+    if isinstance(encoded, EncodedPages):
+        return encoded.write(k, path)
+    image = encoded[k] if encoded is not None else encode_page(pages[k], image_format, jpeg_quality)
+    return write_atomic(path, image.data)

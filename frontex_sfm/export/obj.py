@@ -19,7 +19,7 @@ from ..progress import log
 from ..textured_mesh import TexturedMesh
 from ._common import check_mesh, written_vertices
 from ._files import page_image_path, write_atomic
-from .images import EncodedImage, encode_page, image_extension
+from .images import EncodedImage, image_extension, write_page_image
 from .text import g9_rows, int_pair_rows, prefixed, repr_rows, shared_rows
 
 
@@ -63,9 +63,7 @@ def write_obj(mesh: TexturedMesh, path: Path, *, image_format: str = "png", jpeg
     # the text first (the pages may still be encoding: EncodedPages), then the images and the
     # material file, then the model: it never names a file that is not there yet
     for page, img_path in image_paths:
-        image = encoded[page] if encoded is not None else encode_page(m.pages[page], image_format, jpeg_quality)
-        write_atomic(img_path, image.data)
-        written.append(img_path)
+        written.append(write_page_image(img_path, page, m.pages, encoded, image_format, jpeg_quality))
     write_atomic(mtl_path, "".join(mtl_lines).encode("utf-8"))
     written.append(mtl_path)
     write_atomic(path, chunks)

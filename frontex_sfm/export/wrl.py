@@ -25,7 +25,7 @@ from ..progress import log
 from ..textured_mesh import TexturedMesh
 from ._common import check_mesh, written_vertices
 from ._files import page_image_path, write_atomic
-from .images import EncodedImage, encode_page, image_extension
+from .images import EncodedImage, image_extension, write_page_image
 from .text import g9_rows, int_rows, repr_rows, shared_rows
 
 COORD_DEF = "frontex_coords"
@@ -86,9 +86,7 @@ def write_wrl(mesh: TexturedMesh, path: Path, *, image_format: str = "png", jpeg
     # the text first (the pages may still be encoding: EncodedPages), then the images, then the
     # model: it never names a file that is not there yet
     for page, img_path in image_paths:
-        image = encoded[page] if encoded is not None else encode_page(m.pages[page], image_format, jpeg_quality)
-        write_atomic(img_path, image.data)
-        written.append(img_path)
+        written.append(write_page_image(img_path, page, m.pages, encoded, image_format, jpeg_quality))
     write_atomic(path, pieces)
     written.insert(0, path)
     log.debug("wrote %s with %d page images", path, len(written) - 1)
