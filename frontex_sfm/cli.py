@@ -32,15 +32,17 @@ COMMANDS = {
 }
 
 
-def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+def build_parser(command: str | None = None, *, flags: bool = True) -> argparse.ArgumentParser:
     """The ``frontex`` parser. With ``command``, only that sub-command gets its flags (the others
     are listed with their help, as in the full parser), so a run imports its own command's
-    module and not the six others (their option models, the batch loader, YAML)."""
+    module and not the six others (their option models, the batch loader, YAML). With
+    ``flags=False`` no sub-command gets them: enough for ``frontex --help`` and ``--version``,
+    whose text is the full parser's, without importing any command (pydantic, numpy)."""
     parser = argparse.ArgumentParser(prog="frontex", description=__doc__.splitlines()[0])
     parser.add_argument("--version", action=_LazyVersion)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name, help_text in COMMANDS.items():
-        if command is not None and name != command:
+        if not flags or (command is not None and name != command):
             if importlib.util.find_spec(f"frontex_sfm.commands.{name}") is not None:
                 sub.add_parser(name, help=help_text, description=help_text)
             continue
@@ -93,7 +95,10 @@ def _version() -> str:
 
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
-    parser = build_parser(_command_in(argv))
+    command = _command_in(argv)
+    # no command named: the top-level help, --version or an argparse error, none of which
+    # needs any command's flags
+    parser = build_parser(command) if command is not None else build_parser(flags=False)
     args = parser.parse_args(argv)
     if getattr(args, "command", None) and not hasattr(args, "_module"):  # not the command guessed
         parser = build_parser()
