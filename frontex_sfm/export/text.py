@@ -107,10 +107,10 @@ def int_pair_rows(values: np.ndarray, pair_sep: bytes, sep: bytes = b" ", end: b
         return (prefix + end) * len(v) if v.shape[1] == 0 else b""
     if v.min() < 1 or b"," in pair_sep or b"-" in sep + end + prefix:
         return _pairs_slow(v, pair_sep, sep, end, prefix)  # not met by the writers
-    # the second of each pair negated: its "-" marks the comma that becomes pair_sep
+    # every value twice; _rows marks the comma inside each pair (by its place) for pair_sep
     pairs = np.empty((len(v), 2 * v.shape[1]), dtype=np.int64)
     pairs[:, 0::2] = v
-    pairs[:, 1::2] = -v
+    pairs[:, 1::2] = v
     return _rows(pairs, sep, end, prefix, pair_sep=pair_sep)
 
 
@@ -136,8 +136,7 @@ def _matrix(values: np.ndarray, dtype) -> np.ndarray:
 def _rows(values: np.ndarray, sep: bytes, end: bytes, prefix: bytes, pair_sep: bytes | None = None) -> bytes:
     """The (N, K) ``values`` (N, K >= 1) as ``<prefix>a<sep>b<end><prefix>c<sep>d<end>``, from
     orjson's flat ``[a,b,c,d]`` (module docstring). With ``pair_sep`` the values are pairs
-    ``(i, -i)`` (:func:`int_pair_rows`): each pair's comma becomes ``pair_sep`` and its minus
-    sign goes."""
+    ``(i, i)`` (:func:`int_pair_rows`): each pair's comma becomes ``pair_sep``."""
     k = values.shape[1]
     text = bytearray(orjson.dumps(np.ascontiguousarray(values).reshape(-1), option=_NUMPY))
     chars = np.frombuffer(text, dtype=np.uint8)
@@ -149,7 +148,12 @@ def _rows(values: np.ndarray, sep: bytes, end: bytes, prefix: bytes, pair_sep: b
     with memoryview(text) as view:
         body = bytes(view[1:-1])
     if pair_sep is not None:
-        body = body.translate(None, b"-").replace(b"[", pair_sep)
+        if len(pair_sep) == len(sep) == len(end) == 1 and end not in sep + pair_sep + b"0123456789":
+            # one byte for one (OBJ's "/", " ", "\n"), then the prefix after every row end, which
+            # no other byte is now: two passes over the text instead of four
+            body = body.translate(bytes.maketrans(b",][", sep + end + pair_sep))
+            return b"".join((prefix, body.replace(end, end + prefix), end)) if prefix else body + end
+        body = body.replace(b"[", pair_sep)
     if len(sep) == 1 and not prefix and len(end) == 1:  # one byte for one: a single pass
         return body.translate(bytes.maketrans(b",]", sep + end)) + end
     if sep != b",":
