@@ -293,8 +293,9 @@ def read_reduced(view: View, factor: int) -> np.ndarray | None:
 # Decoded once
 
 #: Bytes of decoded photos a run keeps for their second read: the benchmark scenes' full-size
-#: photos fit (object: 24 x 1.1 MP = 78 MB); a run of 12 MP photos keeps about 7 (their seam
-#: steps read them reduced, at 1/4, which are not kept). The peak memory it adds is at most this.
+#: photos fit (object: 24 x 1.1 MP = 78 MB; 12 MP photos, 36 MB each, would fit 7, but the seam
+#: steps read those at 1/4, and reduced decodes are not kept). The peak memory it adds is at
+#: most this.
 KEEP_BYTES = 256 << 20
 
 
