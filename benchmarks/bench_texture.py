@@ -203,6 +203,12 @@ def main() -> None:
     parser.add_argument("--repeat", type=int, default=1, help="runs per scene (figures of each, then the median)")
     parser.add_argument("--no-psnr", action="store_true", help="skip the held-out renders")
     args = parser.parse_args()
+    # An installed package comes with its bytecode compiled (pip does it); a checkout run with
+    # PYTHONDONTWRITEBYTECODE has none, and every timed run would compile it (~0.08 CPU s).
+    import compileall
+    import importlib.util
+
+    compileall.compile_dir(os.path.dirname(importlib.util.find_spec("frontex_sfm").origin), quiet=1)
     root = Path(args.cache)
     root.mkdir(parents=True, exist_ok=True)
     scenes = list(TARGETS) if "all" in args.scene else args.scene
