@@ -136,3 +136,94 @@ def test_fill_empty_continues_each_chart_outward():
     np.testing.assert_allclose(out[4:20, 4:20], np.broadcast_to([200, 50, 10], (16, 16, 3)))
     np.testing.assert_allclose(out[4:20, 21:36], np.broadcast_to([10, 60, 250], (16, 15, 3)))
     assert np.isfinite(out).all() and (out.sum(axis=2) > 0).all()
+
+
+def _brute_force_code(tris: np.ndarray, ids: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+    """The documented rule, texel by texel and face by face: the last face (in order) whose
+    triangle holds the texel's centre; else ``-2 - id`` of the last face whose bounding box the
+    texel's square meets and whose every edge the centre is within the square's reach of
+    (``d_k >= -(|a| + |b|) / 2`` for the unit edge normal (a, b)); else -1."""
+    width, height = size
+    ys, xs = np.mgrid[0:height, 0:width]
+    cx, cy = (xs.ravel() + 0.5)[:, None], (ys.ravel() + 0.5)[:, None]
+    centroid = tris.mean(axis=1)
+    inside = np.ones((len(cx), len(tris)), dtype=bool)
+    touch = inside.copy()
+    for k in range(3):
+        a_, b_ = tris[:, k], tris[:, (k + 1) % 3]
+        nx, ny = b_[:, 1] - a_[:, 1], -(b_[:, 0] - a_[:, 0])
+        norm = np.hypot(nx, ny) * np.sign(nx * (centroid[:, 0] - a_[:, 0]) + ny * (centroid[:, 1] - a_[:, 1]))
+        nx, ny = nx / norm, ny / norm  # the normal that points inside
+        d = nx * (cx - a_[:, 0]) + ny * (cy - a_[:, 1])
+        inside &= d >= 0
+        touch &= d >= -0.5 * (np.abs(nx) + np.abs(ny))
+    lo, hi = tris.min(axis=1), tris.max(axis=1)
+    touch &= (xs.ravel()[:, None] + 1 > lo[:, 0]) & (xs.ravel()[:, None] < hi[:, 0])
+    touch &= (ys.ravel()[:, None] + 1 > lo[:, 1]) & (ys.ravel()[:, None] < hi[:, 1])
+    code = np.full(len(cx), -1, dtype=np.int64)
+    last = len(tris) - 1 - np.argmax(touch[:, ::-1], axis=1)
+    code = np.where(touch.any(axis=1), -2 - ids[last], code)
+    last = len(tris) - 1 - np.argmax(inside[:, ::-1], axis=1)
+    return np.where(inside.any(axis=1), ids[last], code)
+
+
+def _test_triangles(seed: int) -> np.ndarray:
+    """A jittered grid of triangles (shared edges, no centre exactly on an edge), some thin and
+    some large separate ones, in texel coordinates (F, 3, 2) inside a 96 x 80 page."""
+    rng = np.random.default_rng(seed)
+    grid = _grid_triangles(n=5, size=40.0, offset=3.0)
+    corners = np.unique(grid.reshape(-1, 2), axis=0)
+    moved = corners + rng.uniform(-1.5, 1.5, corners.shape)
+    index = {tuple(c): i for i, c in enumerate(corners)}
+    grid = np.array([[moved[index[tuple(p)]] for p in tri] for tri in grid])
+    loose = rng.uniform([48, 2], [94, 78], (20, 3, 2))
+    thin = np.array([[[50.2, 60.3], [93.7, 61.1], [70.1, 60.9]], [[60.4, 5.2], [61.3, 40.7], [60.9, 20.1]]])
+    return np.concatenate([grid, loose, thin])
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_rasterisation_follows_the_rule_texel_by_texel(seed):
+    from frontex_sfm.texturing import baking
+
+    tris = _test_triangles(seed)
+    ids = np.random.default_rng(seed).permutation(len(tris)).astype(np.int32) + 5  # any ids, any order
+    size = (96, 80)
+    expected = _brute_force_code(tris, ids, size)
+    code, spans = baking._rasterize(tris, ids, size)
+    assert np.array_equal(code, expected)
+    # Owned texels: every texel of a face, in face order then raster order, flagged border
+    # where the centre is outside; sample points on the face.
+    corner = np.zeros((int(ids.max()) + 1, 3, 2))
+    corner[ids] = tris
+    lin, face, border, px, py = baking._owned_texels(code, spans, size[0], corner)
+    rank = np.empty(int(ids.max()) + 1, dtype=np.int64)
+    rank[ids] = np.arange(len(ids))
+    owner = np.where(expected < -1, -2 - expected, expected)
+    want = np.flatnonzero(expected != -1)
+    want = want[np.argsort(rank[owner[want]], kind="stable")]
+    assert np.array_equal(lin, want) and np.array_equal(face, owner[want])
+    assert np.array_equal(border, expected[want] < -1)
+    centre = np.stack([want % size[0] + 0.5, want // size[0] + 0.5], axis=1)
+    inner = ~border
+    np.testing.assert_array_equal(np.stack([px, py], axis=1)[inner], centre[inner])
+    clamped = clamp_to_triangles(centre[border], corner[face[border]])
+    np.testing.assert_array_equal(np.stack([px, py], axis=1)[border], clamped.astype(np.float32))
+    assert border.sum() > 200 and np.abs(clamped - centre[border]).max() > 0.3
+
+
+def test_rasterisation_does_not_depend_on_chunks_or_threads(monkeypatch):
+    from frontex_sfm.texturing import baking
+
+    tris = _test_triangles(3)
+    ids = np.arange(len(tris), dtype=np.int32)
+    size = (96, 80)
+    results = []
+    for weight, threads in ((1 << 19, 1), (64, 1), (64, 3), (1000, 2)):
+        monkeypatch.setattr(baking, "RASTER_WEIGHT", weight)
+        code, spans = baking._rasterize(tris, ids, size, threads)
+        results.append((code, baking._owned_texels(code, spans, size[0], tris, threads), len(spans)))
+    assert results[1][2] > 20 * results[0][2]  # the small weights do cut the page into many chunks
+    for code, owned, _ in results[1:]:
+        assert np.array_equal(code, results[0][0])
+        for a, b in zip(owned, results[0][1]):
+            assert np.array_equal(a, b)

@@ -47,7 +47,8 @@ from .silhouettes import EDGE_MARGIN, edge_distance
 from .view_selection import ViewCandidates
 from .visibility import DepthMap
 
-RASTER_CHUNK = 32_768  # (face, texel row) pairs per rasterisation chunk
+RASTER_WEIGHT = 1 << 18  # (face, texel row) pairs per rasterisation chunk, each weighted by its face's
+# bounding-box width + 8 (about the texels a chunk reaches, plus the per-row work)
 SAMPLE_CHUNK = 65_536  # texels per sampling chunk (fixed: chunking never depends on the thread count)
 BIG_FACE = SAMPLE_CHUNK // 4  # texels from which a face's texels are chunked on their own
 UNSEEN_FILL = ("smooth", "flat", "mark")
@@ -158,32 +159,159 @@ def rasterize_page(corner_texel: np.ndarray, face_ids: np.ndarray, size: tuple[i
 
 def _rasterize(corner_texel: np.ndarray, face_ids: np.ndarray, size: tuple[int, int], threads: int | None = 1):
     """:func:`rasterize_page` as one flat (H * W,) int32 map: the face id of texels whose centre
-    is inside a face, ``-2 - id`` for border texels, -1 for none; and the runs of texels each
-    face's square reaches, in face order: a list of (start (R,), count (R,), face id (R,)) per
-    chunk. The chunks' runs are found on ``threads`` threads and written in chunk order."""
+    is inside a face, ``-2 - id`` for border texels, -1 for none; and the texels each face's
+    square reaches, in face order (then rows, then columns): a list of :class:`_Span` per chunk.
+
+    Of the faces whose centre test a texel passes, the last in face order takes it; a texel
+    whose centre is inside none goes to the last face in face order whose square reaches it.
+    The page's (face, texel row) pairs are cut into chunks of about RASTER_WEIGHT (rows weighted
+    by their face's bounding-box width, so one big face is several chunks and thousands of small
+    ones are one); the chunks' spans are found on ``threads`` threads and written in chunk
+    order, so neither the chunks nor the result depend on the thread count."""
     width, height = size
-    runs = []
-    code = np.full(width * height, -1, dtype=np.int32)
-    # Per-face work on 1-D columns (corner k's x and y): numpy is slow along axes of length 3.
+    bounds = _face_bounds(corner_texel, size)
+    x_lo, x_hi, y_lo, ny = bounds[2], bounds[3], bounds[4], bounds[6]
+    pair_end = np.cumsum(ny)
+    pair_start = pair_end - ny
+    n_pairs = int(pair_end[-1]) if len(ny) else 0
+    if n_pairs == 0:
+        return np.full(width * height, -1, dtype=np.int32), []
+    # Chunk cuts at multiples of RASTER_WEIGHT of the cumulative row weight, inside a face at
+    # the row where its share is reached.
+    w = np.maximum(x_hi - x_lo, 0.0) + 8.0
+    weight_end = np.cumsum(ny * w)
+    targets = np.arange(RASTER_WEIGHT, weight_end[-1], RASTER_WEIGHT)
+    f = np.searchsorted(weight_end, targets, side="right")
+    rows_in = np.floor((targets - (weight_end[f] - ny[f] * w[f])) / w[f]).astype(np.int64)
+    cuts = np.unique(np.concatenate([[0, n_pairs], pair_start[f] + np.minimum(rows_in, ny[f])]))
+    chunks = list(zip(cuts[:-1].tolist(), cuts[1:].tolist()))
+    first_row = (pair_start - y_lo.astype(np.int64))  # pair index - row of a face's pairs
+
+    def spans(chunk):
+        a, b = chunk
+        f0 = int(np.searchsorted(pair_end, a, side="right"))
+        f1 = int(np.searchsorted(pair_end, b - 1, side="right")) + 1
+        part = ny[f0:f1].copy()
+        part[0] -= a - int(pair_start[f0])
+        part[-1] -= int(pair_end[f1 - 1]) - b
+        columns = _edge_columns(bounds, slice(f0, f1))
+        fl = np.repeat(np.arange(f1 - f0), part)  # intp: an int32 index is converted at every gather
+
+        def col(key):  # a per-face column at the chunk's (face, texel row) pairs
+            return columns[key][fl]
+
+        y = np.arange(a, b, dtype=np.int64) - first_row[f0:f1][fl]
+        yc = y + 0.5
+        # q yc of the two lower-bound and the two upper-bound slots, shared by both runs.
+        qy = [np.multiply(col(f"q{side}{j}"), yc) for side in "LU" for j in range(2)]
+        # Rows cut by a horizontal edge (only faces that have one).
+        cut = {name: (columns["row0" + name] != columns["y0"]).any() or (columns["row1" + name] != columns["y1"]).any()
+               for name in ("in", "touch")}
+        out = []
+        for name in ("in", "touch"):
+            first = np.maximum(qy[0] + col(f"rL{name}0"), qy[1] + col(f"rL{name}1"))
+            first = np.maximum(np.ceil(first, out=first), col("x0"), out=first)
+            last = np.minimum(qy[2] + col(f"rU{name}0"), qy[3] + col(f"rU{name}1"))
+            last = np.minimum(np.floor(last, out=last), col("x1"), out=last)
+            if cut[name]:
+                last[(y < col("row0" + name)) | (y > col("row1" + name))] = -1.0
+            out.append((first.astype(np.int32), np.maximum(last, first - 1).astype(np.int32)))
+        (i0, i1), (t0, t1) = out
+        # Each pair's touch run (left border texels, inside ones, right border ones) expanded
+        # in row-major order, once: per-texel columns as running sums of their steps at the
+        # runs' starts (sequential passes; no per-texel index into the pairs).
+        count = t1 - t0 + 1
+        nz = np.flatnonzero(count > 0)
+        c = count[nz]
+        n = int(c.sum())
+        off = np.cumsum(c) - c
+        row_start = y[nz].astype(np.int32) * np.int32(width)
+        first_lin = row_start + t0[nz]
+        lin = np.ones(n, dtype=np.int32)
+        if n:
+            lin[off] = np.diff(first_lin, prepend=np.int32(0)) - np.concatenate([[0], c[:-1] - 1]).astype(np.int32)
+        np.cumsum(lin, out=lin)
+        fid = np.zeros(n, dtype=np.int32)
+        fid[off] = np.diff(face_ids[f0:f1].astype(np.int32)[fl[nz]], prepend=np.int32(0))
+        np.cumsum(fid, out=fid)
+        # Inside: +1 where a run's inside part starts, -1 past its end (distinct positions
+        # among the starts and among the ends), summed.
+        t0, i0, i1 = t0[nz], i0[nz], i1[nz]
+        np.maximum(i0, t0, out=i0)
+        np.minimum(i1, t0 + c - 1, out=i1)
+        has = np.flatnonzero(i1 >= i0)
+        step = np.zeros(n + 1, dtype=np.int8)
+        step[off[has] + (i0[has] - t0[has])] = 1
+        step[off[has] + (i1[has] - t0[has]) + 1] -= 1
+        inside = np.cumsum(step[:n], dtype=np.int8).view(bool)
+        # The inside texels' map entries, the others sent to the map's spare last entry (a
+        # scatter without compressing the arrays first).
+        to = np.where(inside, lin, np.int32(width * height))
+        out = np.flatnonzero(~inside)
+        return _Span(lin, fid, to, lin[out], fid[out])
+
+    code = np.full(width * height + 1, -1, dtype=np.int32)
+    done = []
+    for span in thread_map(spans, chunks, threads):
+        code[span.to] = span.fid
+        span.to = None
+        done.append(span)
+    # Border texels after all inside ones: a texel whose centre is inside some face keeps it; of
+    # the others, the last face whose square reaches them (in face order) takes them.
+    spare = np.int32(width * height)
+    for span in done:
+        code[np.where(code[span.out_lin] < 0, span.out_lin, spare)] = -2 - span.out_fid
+        span.out_lin = span.out_fid = None
+    return code[:-1], done
+
+
+@dataclass
+class _Span:
+    """The texels one chunk of (face, row) pairs reaches (int32 (n,) each, face order, then rows,
+    then columns): ``lin`` y * W + x, ``fid`` the face; and, until the page's map is
+    written, ``to``: lin for the texels whose centre is inside, else the spare entry H * W, and
+    ``out_lin``, ``out_fid``: lin and fid of the others."""
+
+    lin: np.ndarray
+    fid: np.ndarray
+    to: np.ndarray | None
+    out_lin: np.ndarray | None
+    out_fid: np.ndarray | None
+
+
+def _face_bounds(corner_texel: np.ndarray, size: tuple[int, int]):
+    """Per face (1-D columns: numpy is slow along axes of length 3): corners px, py (lists of 3
+    float64 (F,)), the texel squares [i, i+1) that meet its bounding box x_lo, x_hi, y_lo, y_hi
+    (float64 (F,), clipped to the page) and its rows ny (int64 (F,))."""
+    width, height = size
     px = [np.ascontiguousarray(corner_texel[:, k, 0], dtype=np.float64) for k in range(3)]
     py = [np.ascontiguousarray(corner_texel[:, k, 1], dtype=np.float64) for k in range(3)]
-    # Texel squares [i, i+1) that meet the triangle's bounding box.
     x_lo = np.clip(np.floor(np.minimum(np.minimum(px[0], px[1]), px[2])), 0, width)
     x_hi = np.clip(np.ceil(np.maximum(np.maximum(px[0], px[1]), px[2])), 0, width)
     y_lo = np.clip(np.floor(np.minimum(np.minimum(py[0], py[1]), py[2])), 0, height)
     y_hi = np.clip(np.ceil(np.maximum(np.maximum(py[0], py[1]), py[2])), 0, height)
     ny = np.maximum(y_hi - y_lo, 0).astype(np.int64)
-    # Edge k (corner k to k + 1) as d_k = a x + b y + c, positive inside, (a, b) a unit normal;
-    # a texel square reaches m_k = (|a| + |b|) / 2 past the edge from its centre.
+    return px, py, x_lo, x_hi, y_lo, y_hi, ny
+
+
+def _edge_columns(bounds, sl: slice) -> dict[str, np.ndarray]:
+    """The per-face columns of the scanline spans of faces ``sl`` (:func:`_face_bounds`).
+
+    Edge k (corner k to k + 1) as d_k = a x + b y + c, positive inside, (a, b) a unit normal; a
+    texel square reaches m_k = (|a| + |b|) / 2 past the edge from its centre. Per edge, the
+    run's bound in a row of centre yc is x - 0.5 = q yc + r: a lower bound where a > 0, an upper
+    one where a < 0 (the other kind gets q = 0, r = -+inf). Edges with a = 0 (|a| < 1e-9) bound
+    the rows instead: b yc + c + reach >= 0, b = +-1. "in": centres inside; "touch": squares
+    that reach the face."""
+    px, py = [p[sl] for p in bounds[0]], [p[sl] for p in bounds[1]]
+    x_lo, x_hi, y_lo, y_hi = (v[sl] for v in bounds[2:6])
     ex = [px[(k + 1) % 3] - px[k] for k in range(3)]
     ey = [py[(k + 1) % 3] - py[k] for k in range(3)]
     orient = np.sign(ex[0] * ey[2] - ey[0] * ex[2])  # -cross(e0, -e2)
-    # Per edge, the run's bound in a row of centre yc is x - 0.5 = q yc + r: a lower bound where
-    # a > 0, an upper one where a < 0 (the other kind gets q = 0, r = -+inf). Edges with a = 0
-    # (|a| < 1e-9) bound the rows instead: b yc + c + reach >= 0, b = +-1.
-    columns = {"x0": x_lo, "x1": x_hi - 1.0}
+    columns = {"x0": x_lo, "x1": x_hi - 1.0, "y0": y_lo, "y1": y_hi - 1.0}
     row_first = {"in": y_lo.copy(), "touch": y_lo.copy()}
     row_last = {"in": y_hi - 1.0, "touch": y_hi - 1.0}
+    q, r, lower, upper = [], {"in": [], "touch": []}, [], []
     for k in range(3):
         a, b = ey[k] * orient, -ex[k] * orient
         norm = np.maximum(np.hypot(a, b), 1e-12)
@@ -192,102 +320,78 @@ def _rasterize(corner_texel: np.ndarray, face_ids: np.ndarray, size: tuple[int, 
         c = -(a * px[k] + b * py[k])
         m = 0.5 * (np.abs(a) + np.abs(b))
         flat = np.abs(a) < 1e-9
-        lower, upper = a >= 1e-9, a <= -1e-9
+        lower.append(a >= 1e-9)
+        upper.append(a <= -1e-9)
         safe = np.where(flat, 1.0, a)
-        q = -b / safe
-        columns[f"qL{k}"] = np.where(lower, q, 0.0)
-        columns[f"qU{k}"] = np.where(upper, q, 0.0)
+        q.append(-b / safe)
         for name, reach in (("in", 0.0), ("touch", m)):
-            r = -(c + reach) / safe - 0.5
-            columns[f"rL{name}{k}"] = np.where(lower, r, -np.inf)
-            columns[f"rU{name}{k}"] = np.where(upper, r, np.inf)
+            r[name].append(-(c + reach) / safe - 0.5)
             if flat.any():
                 y_edge = -(c + reach) / np.where(flat, b, 1.0) - 0.5
                 row_first[name] = np.where(flat & (b > 0), np.maximum(row_first[name], np.ceil(y_edge)), row_first[name])
                 row_last[name] = np.where(flat & (b < 0), np.minimum(row_last[name], np.floor(y_edge)), row_last[name])
+    # A triangle has at most two edges of each kind (their normals' x parts cannot all have one
+    # sign): two slots per kind, the second a copy of the first where there is one edge, an
+    # empty bound (q = 0, r = -+inf) where there is none. The max / min over the slots is the
+    # one over the edges of that kind.
+    for side, kind, empty in (("L", lower, -np.inf), ("U", upper, np.inf)):
+        first = np.where(kind[0], 0, np.where(kind[1], 1, 2))
+        second = np.where(kind[2] & (first < 2), 2, np.where(kind[1] & (first < 1), 1, first))
+        none = ~(kind[0] | kind[1] | kind[2])
+        for j, pick in enumerate((first, second)):
+            columns[f"q{side}{j}"] = np.where(none, 0.0, np.choose(pick, q))
+            for name in ("in", "touch"):
+                columns[f"r{side}{name}{j}"] = np.where(none, empty, np.choose(pick, r[name]))
     for name in ("in", "touch"):
         columns["row0" + name], columns["row1" + name] = row_first[name], row_last[name]
-    y_lo = y_lo.astype(np.int64)
-    # Chunks of faces with at most RASTER_CHUNK rows in all (the temporaries stay in cache).
-    cum = np.cumsum(ny)
-    cuts = np.searchsorted(cum, np.arange(RASTER_CHUNK, int(cum[-1]) if len(cum) else 0, RASTER_CHUNK))
-    chunks = [idx for idx in np.split(np.arange(len(corner_texel)), np.unique(cuts)) if len(idx)]
-
-    def spans(idx):
-        """The chunk's inside texels (lin, face), its border texels (lin, face) and its touch runs."""
-        rows = ny[idx]
-        sl = slice(int(idx[0]), int(idx[-1]) + 1)
-
-        def col(key):  # a per-face column expanded to the chunk's (face, texel row) pairs
-            return np.repeat(columns[key][sl], rows)
-
-        y = np.arange(int(rows.sum()), dtype=np.int64) - np.repeat(np.cumsum(rows) - rows - y_lo[sl], rows)
-        yc = y + 0.5
-        qL = [col(f"qL{k}") for k in range(3)]
-        qU = [col(f"qU{k}") for k in range(3)]
-        out = []
-        for name in ("in", "touch"):
-            first = np.maximum(np.maximum(qL[0] * yc + col(f"rL{name}0"), qL[1] * yc + col(f"rL{name}1")),
-                               qL[2] * yc + col(f"rL{name}2"))
-            first = np.maximum(np.ceil(first, out=first), col("x0"))
-            last = np.minimum(np.minimum(qU[0] * yc + col(f"rU{name}0"), qU[1] * yc + col(f"rU{name}1")),
-                              qU[2] * yc + col(f"rU{name}2"))
-            last = np.minimum(np.floor(last, out=last), col("x1"))
-            last[(y < col("row0" + name)) | (y > col("row1" + name))] = -1.0
-            out.append((first.astype(np.int64), np.maximum(last, first - 1).astype(np.int64)))
-        (i0, i1), (t0, t1) = out
-        start = y * width
-        fid = np.repeat(face_ids[sl].astype(np.int32), rows)
-        inside = i1 >= i0
-        count = i1 - i0 + 1
-        inside_texels = (_expand_runs(start + i0, count), np.repeat(fid, count))
-        # The border runs on either side of the inside run (the whole touch run where no centre
-        # is inside).
-        n_left = np.maximum(np.where(inside, np.minimum(i0 - 1, t1), t1) - t0 + 1, 0)
-        right = np.maximum(i1 + 1, t0)
-        n_right = np.where(inside, np.maximum(t1 - right + 1, 0), 0)
-        border_texels = (np.concatenate([_expand_runs(start + t0, n_left), _expand_runs(start + right, n_right)]),
-                         np.concatenate([np.repeat(fid, n_left), np.repeat(fid, n_right)]))
-        return inside_texels, border_texels, (start + t0, np.maximum(t1 - t0 + 1, 0), fid)
-
-    border_texels = []
-    for inside, border, run in thread_map(spans, chunks, threads):
-        code[inside[0]] = inside[1]
-        border_texels.append(border)
-        runs.append(run)
-    # Border texels after all inside ones: a texel whose centre is inside some face keeps it; of
-    # the others, the last face whose square reaches them (in face order) takes them.
-    for lin, f in border_texels:
-        free = np.flatnonzero(code[lin] < 0)
-        code[lin[free]] = -2 - f[free]
-    return code, runs
+    return columns
 
 
-def _owned_texels(code: np.ndarray, runs, threads: int | None = 1) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(lin, face) int32 and border (bool) of every texel of the page (``code``:
-    :func:`_rasterize`) in the order of the faces (and, within a face, rows and columns): each
-    texel lies in the run of every face whose square reaches it, and is kept in the run of the
-    face that owns it."""
-    def owned(run):
-        start, count, fid = run
-        lin = _expand_runs(start, count)
-        face = np.repeat(fid, count)
-        c = code[lin]
-        border = c == -2 - face
-        keep = np.flatnonzero((c == face) | border)
-        return lin[keep].astype(np.int32), face[keep], border[keep]
+def _owned_texels(code: np.ndarray, spans: list[_Span], width: int, corner_texel: np.ndarray,
+                  threads: int | None = 1):
+    """Every texel of the page (``code``, ``spans``: :func:`_rasterize`) in the order of the
+    faces (and, within a face, rows and columns): each texel lies in the span of every face
+    whose square reaches it, and is kept in the span of the face that owns it. Returns (lin,
+    face) int32, border (bool: the centre is outside the face) and the sample points px, py
+    (float32: the centre, clamped onto the face's triangle ``corner_texel`` (F, 3, 2), indexed
+    by face id, for border texels), (N,) each; one job per span on ``threads`` threads."""
+    def owned(span):  # the span's texels that its faces own, as indices into the span
+        c = code[span.lin]
+        fid = span.fid
+        mine = c == fid
+        mine |= np.equal(c, -2 - fid)
+        return np.flatnonzero(mine)
 
-    parts = list(thread_map(owned, runs, threads))
-    lins, faces, borders = [p[0] for p in parts], [p[1] for p in parts], [p[2] for p in parts]
-    if not lins:
-        return np.zeros(0, dtype=np.int32), np.zeros(0, dtype=np.int32), np.zeros(0, dtype=bool)
-    return np.concatenate(lins), np.concatenate(faces), np.concatenate(borders)
+    keeps = list(thread_map(owned, spans, threads))
+    ends = np.cumsum([len(k) for k in keeps], dtype=np.int64)
+    n = int(ends[-1]) if len(ends) else 0
+    # Written in place, chunk by chunk on the threads (no concatenation afterwards).
+    lin = np.empty(n, dtype=np.int32)
+    face = np.empty(n, dtype=np.int32)
+    border = np.empty(n, dtype=bool)
+    px = np.empty(n, dtype=np.float32)
+    py = np.empty(n, dtype=np.float32)
 
+    def write(job):
+        span, keep, end = job
+        sl = slice(end - len(keep), end)
+        lin_k, face_k, px_k, py_k, border_k = lin[sl], face[sl], px[sl], py[sl], border[sl]
+        np.take(span.lin, keep, out=lin_k)
+        np.take(span.fid, keep, out=face_k)
+        np.less(code[lin_k], 0, out=border_k)
+        row = lin_k // np.int32(width)
+        np.subtract(lin_k, row * np.int32(width), out=row)
+        np.add(row, np.float32(0.5), out=px_k)
+        np.floor_divide(lin_k, np.int32(width), out=row)
+        np.add(row, np.float32(0.5), out=py_k)
+        b = np.flatnonzero(border_k)
+        if len(b):
+            p = clamp_to_triangles(np.stack([px_k[b], py_k[b]], axis=1).astype(np.float64), corner_texel[face_k[b]])
+            px_k[b], py_k[b] = p[:, 0], p[:, 1]
 
-def _expand_runs(start: np.ndarray, count: np.ndarray) -> np.ndarray:
-    """Runs of consecutive indices ``start[r] .. start[r] + count[r] - 1`` as one index array."""
-    offsets = np.cumsum(count) - count
-    return np.repeat(start - offsets, count) + np.arange(int(count.sum()), dtype=np.int64)
+    for _ in thread_map(write, zip(spans, keeps, ends.tolist()), threads):
+        pass
+    return lin, face, border, px, py
 
 
 def clamp_to_triangles(p: np.ndarray, tri: np.ndarray) -> np.ndarray:
@@ -397,17 +501,9 @@ def _page_texels(atlas: Atlas, page_index: int, best: np.ndarray, n_views: int, 
     size = atlas.page_sizes[page_index]
     on_page = np.flatnonzero(atlas.face_page == page_index)
     on_page = on_page[np.argsort(best[on_page], kind="stable")]  # by best photo, then face id
-    code, runs = _rasterize(atlas.corner_texel[on_page], on_page.astype(np.int32), size, threads)
-    lin, face, border = _owned_texels(code, runs, threads)
-    del code, runs
-    border = np.flatnonzero(border)
-    width = size[0]
-    px = (lin % width).astype(np.float32) + np.float32(0.5)
-    py = (lin // width).astype(np.float32) + np.float32(0.5)
-    if len(border):
-        p = clamp_to_triangles(np.stack([px[border], py[border]], axis=1).astype(np.float64),
-                               atlas.corner_texel[face[border]])
-        px[border], py[border] = p[:, 0], p[:, 1]
+    code, spans = _rasterize(atlas.corner_texel[on_page], on_page.astype(np.int32), size, threads)
+    lin, face, _, px, py = _owned_texels(code, spans, size[0], atlas.corner_texel, threads)
+    del code, spans
     counts = np.bincount(face, minlength=len(best))[on_page]
     photo_of_face = best[on_page].astype(np.int64)
     face_start = _bounds(photo_of_face, n_views)
