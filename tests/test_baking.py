@@ -227,3 +227,34 @@ def test_rasterisation_does_not_depend_on_chunks_or_threads(monkeypatch):
         assert np.array_equal(code, results[0][0])
         for a, b in zip(owned, results[0][1]):
             assert np.array_equal(a, b)
+
+
+def test_chunk_and_job_sizes_do_not_change_the_pages(tmp_path, monkeypatch):
+    """The page is rasterised in chunks, sampled in chunks and the rank-0 visibility test runs
+    in jobs of fixed sizes: tiny ones (hundreds of them) on 3 threads give the same pages, byte
+    for byte, as the defaults on one thread."""
+    from frontex_sfm import synthetic as syn
+    from frontex_sfm.pipeline import load_scene, texture
+    from frontex_sfm.texturing import baking
+
+    scene = syn.curved_scene(n_faces=3000, n_views=4, width=320, height=240)
+    syn.write_colmap_workspace(scene, tmp_path, image_ext=".png", supersample=1)
+
+    def pages(threads):
+        loaded = load_scene(mesh=tmp_path / "meshed-poisson.ply", colmap=tmp_path / "sparse" / "0",
+                            images=tmp_path / "images")
+        return texture(loaded, threads=threads).pages
+
+    default = pages(1)
+    monkeypatch.setattr(baking, "RASTER_WEIGHT", 256)
+    monkeypatch.setattr(baking, "SAMPLE_CHUNK", 512)  # sampling chunks of 512 texels, 4 per job
+    monkeypatch.setattr(baking, "BIG_FACE", 128)
+    monkeypatch.setattr(baking, "BEST_JOB", 2048)
+    calls = []
+    best_jobs = baking._Baker.best_jobs
+    monkeypatch.setattr(baking._Baker, "best_jobs", lambda self, photos: calls.append(best_jobs(self, photos)) or calls[-1])
+    small = pages(3)
+    assert len(calls[0]) > 50 and len({job[0] for job in calls[0]}) < len(calls[0])  # photos split into jobs
+    assert len(small) == len(default)
+    for a, b in zip(small, default):
+        assert a.tobytes() == b.tobytes()

@@ -50,6 +50,7 @@ from .visibility import DepthMap
 RASTER_WEIGHT = 1 << 18  # (face, texel row) pairs per rasterisation chunk, each weighted by its face's
 # bounding-box width + 8 (about the texels a chunk reaches, plus the per-row work)
 SAMPLE_CHUNK = 65_536  # texels per sampling chunk (fixed: chunking never depends on the thread count)
+BEST_JOB = 1 << 19  # texels per job of the rank-0 visibility test
 BIG_FACE = SAMPLE_CHUNK // 4  # texels from which a face's texels are chunked on their own
 UNSEEN_FILL = ("smooth", "flat", "mark")
 
@@ -695,41 +696,63 @@ class _Baker:
         return margin
 
     def _prepare_photo(self, v: int) -> None:
-        if v not in self._edges:  # each photo is prepared by one thread (its rank-0 job)
+        if v not in self._edges:  # each photo is prepared by one thread (a job of its own, or its rank-k job)
             self._edges[v] = edge_distance(self.views[v], self.depth_maps[v], self.min_angle_cos).ravel()
             # The per-texel test allows for the surface's own slope (DepthMap.reach).
             self._near[v] = self.depth_maps[v].reach.ravel()
 
-    def test_best(self, v: int) -> list[tuple[np.ndarray, np.ndarray]]:
-        """Rank 0: the texels whose face's best photo is v, per page: (seen, clean) (n,) bool.
-        The photo coordinates and footprints of the clean ones (the texels photo v will paint)
-        are kept for the painting pass (``self.best_maps[p][v]``: per chunk, the texels (a slice
-        where all are clean, else indices) and their (u, v, footprint))."""
-        self._prepare_photo(v)
-        out = []
-        for p, page in enumerate(self.pages):
-            ts, fs = page.best_slice(v)
-            n = ts.stop - ts.start
-            seen = np.zeros(n, dtype=bool)
-            clean = np.zeros(n, dtype=bool)
-            kept = []
-            if n:
-                faces = page.faces[fs]
-                maps = _PhotoMaps(self.views[v], self, faces, {"margin": self._margin(v, 0, faces)})
-                for sl, fsl, part in _face_chunks(page.counts[fs]):
-                    get = maps.expander(part, fsl)
-                    t = slice(ts.start + sl.start, ts.start + sl.stop)
-                    face = page.face[t] if not maps.pinhole else None
-                    seen[sl], clean[sl], uvf = self._depth_test(v, 0, maps, get, page.px[t], page.py[t], face,
-                                                                footprint=True)
-                    mine = np.flatnonzero(clean[sl])
-                    if len(mine) == sl.stop - sl.start:
-                        kept.append((t, uvf))
-                    elif len(mine):
-                        kept.append((mine + t.start, tuple(a[mine] for a in uvf)))
-            self.best_maps[p][v] = kept
-            out.append((seen, clean))
-        return out
+    def best_jobs(self, photos: list[int]) -> list[tuple[int, int, int, list]]:
+        """The rank-0 work in jobs of about BEST_JOB texels: (photo v, page p, start of the
+        job's faces in v's best slice of p, its chunks of :func:`_face_chunks`, their face slices
+        relative to that start). A photo's texels are split (not one job per photo), so one
+        photo seen best by a third of the surface does not keep one thread busy alone; the split
+        is fixed, not a function of the thread count."""
+        jobs = []
+        for v in photos:
+            for p, page in enumerate(self.pages):
+                ts, fs = page.best_slice(v)
+                chunks = _face_chunks(page.counts[fs]) if ts.stop > ts.start else []
+                group: list = []
+                size = 0
+                for chunk in chunks + [None]:
+                    if group and (chunk is None or size + (chunk[0].stop - chunk[0].start) > BEST_JOB):
+                        f0 = group[0][1].start
+                        jobs.append((v, p, f0, [(sl, slice(fsl.start - f0, fsl.stop - f0), part)
+                                                for sl, fsl, part in group]))
+                        group, size = [], 0
+                    if chunk is not None:
+                        group.append(chunk)
+                        size += chunk[0].stop - chunk[0].start
+        return jobs
+
+    def test_best(self, job: tuple[int, int, int, list]):
+        """Rank 0, one job of :meth:`best_jobs`: texels of faces whose best photo is v, on page p.
+        Returns (texel slice of the page, seen, clean (n,) bool, kept): kept are the photo
+        coordinates and footprints of the clean ones (the texels photo v will paint), per chunk
+        the texels (a slice where all are clean, else indices) and their (u, v, footprint), for
+        the painting pass (``self.best_maps[p][v]``)."""
+        v, p, f0, chunks = job
+        page = self.pages[p]
+        ts, fs = page.best_slice(v)
+        faces = page.faces[fs.start + f0:fs.start + chunks[-1][1].stop + f0]
+        first, last = chunks[0][0].start, chunks[-1][0].stop
+        seen = np.zeros(last - first, dtype=bool)
+        clean = np.zeros(last - first, dtype=bool)
+        kept = []
+        maps = _PhotoMaps(self.views[v], self, faces, {"margin": self._margin(v, 0, faces)})
+        for sl, fsl, part in chunks:
+            get = maps.expander(part, fsl)
+            t = slice(ts.start + sl.start, ts.start + sl.stop)
+            here = slice(sl.start - first, sl.stop - first)
+            face = page.face[t] if not maps.pinhole else None
+            seen[here], clean[here], uvf = self._depth_test(v, 0, maps, get, page.px[t], page.py[t], face,
+                                                            footprint=True)
+            mine = np.flatnonzero(clean[here])
+            if len(mine) == sl.stop - sl.start:
+                kept.append((t, uvf))
+            elif len(mine):
+                kept.append((mine + t.start, tuple(a[mine] for a in uvf)))
+        return slice(ts.start + first, ts.start + last), seen, clean, kept
 
     def test_rank(self, job: tuple[int, int, list[np.ndarray]]) -> list[tuple[np.ndarray, np.ndarray]]:
         """Rank >= 1: for photo v and per page the texels (indices) whose candidate v is at that
@@ -763,11 +786,14 @@ class _Baker:
         extra: list[dict[int, list[np.ndarray]]] = [{} for _ in self.pages]
         self.best_maps = [{} for _ in self.pages]
         photos = [v for v in range(n_views) if any(p.texel_start[v + 2] > p.texel_start[v + 1] for p in self.pages)]
-        for v, result in zip(photos, thread_map(self.test_best, photos, threads)):
-            for p, (seen, clean) in enumerate(result):
-                ts, _ = self.pages[p].best_slice(v)
-                seen_any[p][ts] = seen
-                view_of[p][ts] = np.where(clean, np.int16(v), np.int16(-1))
+        # Each photo's silhouette distances once, on the threads, before its jobs need them.
+        for _ in thread_map(self._prepare_photo, photos, threads):
+            pass
+        jobs = self.best_jobs(photos)
+        for (v, p, _, _), (ts, seen, clean, kept) in zip(jobs, thread_map(self.test_best, jobs, threads)):
+            seen_any[p][ts] = seen
+            view_of[p][ts] = np.where(clean, np.int16(v), np.int16(-1))
+            self.best_maps[p].setdefault(v, []).extend(kept)
         fallback = 0
         pending = [np.flatnonzero(view_of[p] < 0) for p in range(len(self.pages))]
         for k in range(1, cand.shape[1]):
@@ -948,18 +974,22 @@ def bake(vertices: np.ndarray, faces: np.ndarray, atlas: Atlas, candidates: View
     if blend is not None:
         baker.colours = [np.zeros((len(p.lin), 3), dtype=np.float32) for p in baker.pages]
     skipped = np.zeros(len(views), dtype=bool)
+    # The photos that paint the most first (their sampling is the longest job), so the last
+    # jobs on the threads are short ones; they paint disjoint texels, so the order does not
+    # change the pages.
+    order = sorted(range(len(views)), key=lambda v: (-baker.texels_of(v), v))
     with Progress(len(views), "photos painted", "photo") as bar:
-        for v, out in enumerate(thread_map(baker.paint, range(len(views)), threads)):
+        for v, out in zip(order, thread_map(baker.paint, order, threads)):
             name = f"photo {v + 1}/{len(views)} {views[v].name}"
             if isinstance(out, FrontexError):
                 log.warning("skipping %s", out)
-                result.skipped_photos.append(views[v].name)
                 skipped[v] = True
                 bar.step("  %s: skipped (unreadable)", name)
                 continue
             bar.step("  %s: %d texels", name, out) if out else bar.step("  %s: nothing to paint", name)
             result.texels_per_view[v] = out
             result.texels_painted += out
+    result.skipped_photos = [views[v].name for v in np.flatnonzero(skipped)]  # in photo order
     lap("paint")
     # Thread seconds (summed over the photos, not wall): the floor of the painting part.
     seconds["(decode, summed)"] = sum(d for d, _ in baker.photo_seconds.values())
