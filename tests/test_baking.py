@@ -258,3 +258,25 @@ def test_chunk_and_job_sizes_do_not_change_the_pages(tmp_path, monkeypatch):
     assert len(small) == len(default)
     for a, b in zip(small, default):
         assert a.tobytes() == b.tobytes()
+
+
+def test_lazy_pyramid_makes_the_same_levels_only_when_read():
+    from frontex_sfm.texturing.sampling import LazyPyramid, sample_pyramid
+
+    rng = np.random.default_rng(4)
+    image = rng.integers(0, 256, (123, 301, 3), dtype=np.uint8)  # odd sizes: pyrDown rounds up
+    full = build_pyramid(image)
+    lazy = LazyPyramid(image)
+    assert len(lazy) == len(full) == 5 and lazy.built == 1  # 123 x 301 down to 8 x 19
+    # Footprints below 2 pixels read levels 0 and 1 only, with the same values.
+    u, v = rng.uniform(0, 301, 500).astype(np.float32), rng.uniform(0, 123, 500).astype(np.float32)
+    foot = rng.uniform(0.5, 1.9, 500).astype(np.float32)
+    assert np.array_equal(sample_pyramid(lazy, u, v, foot), sample_pyramid(full, u, v, foot))
+    assert lazy.built == 2
+    foot[:10] = 50.0  # beyond the last level: clipped to it
+    assert np.array_equal(sample_pyramid(lazy, u, v, foot), sample_pyramid(full, u, v, foot))
+    assert lazy.built == 5
+    for level in range(5):
+        assert np.array_equal(lazy[level], full[level]) and np.array_equal(lazy[level - 5], full[level])
+    with pytest.raises(IndexError):
+        lazy[5]

@@ -42,7 +42,8 @@ from ..progress import Progress, log
 from .adjacency import face_adjacency
 from .fill import fill_holes, fill_outward, nearest_known
 from .parallel import in_background, thread_map
-from .sampling import barycentric, build_pyramid, sample_pyramid, sample_pyramid_parts, sample_trilinear  # noqa: F401 (re-exported)
+from .sampling import (LazyPyramid, barycentric, build_pyramid, sample_pyramid,  # noqa: F401 (re-exported)
+                       sample_pyramid_parts, sample_trilinear)
 from .silhouettes import EDGE_MARGIN, edge_distance
 from .view_selection import ViewCandidates
 from .visibility import DepthMap
@@ -874,7 +875,7 @@ class _Baker:
                 raise
             return exc
         t1 = time.perf_counter()
-        pyramid = build_pyramid(photo)
+        pyramid = LazyPyramid(photo)  # levels made as the samples need them
         del photo
         self.photo_seconds[v] = (t1 - t0, time.perf_counter() - t1)
         lut = self._lut(v)

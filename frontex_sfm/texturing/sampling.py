@@ -65,6 +65,38 @@ def build_pyramid(image: np.ndarray, min_side: int = 8) -> list[np.ndarray]:
     return levels
 
 
+class LazyPyramid:
+    """:func:`build_pyramid` whose levels are made on first use (by one thread): the same levels,
+    but a photo whose texels all read levels 0 and 1 (footprints below 2 pixels, the common case
+    at the photos' own density) never pays for the smaller ones. ``len`` is the number of levels
+    :func:`build_pyramid` makes; indexing (an int, negative ones too) builds up to that level."""
+
+    def __init__(self, image: np.ndarray, min_side: int = 8):
+        self._levels = [image]
+        h, w = image.shape[:2]
+        self._count = 1
+        while min(h, w) >= 2 * min_side:  # cv2.pyrDown's size: ((w + 1) // 2, (h + 1) // 2)
+            h, w = (h + 1) // 2, (w + 1) // 2
+            self._count += 1
+
+    def __len__(self) -> int:
+        return self._count
+
+    def __getitem__(self, level: int) -> np.ndarray:
+        if level < 0:
+            level += self._count
+        if not 0 <= level < self._count:
+            raise IndexError(f"pyramid level {level} of {self._count}")
+        while len(self._levels) <= level:
+            self._levels.append(cv2.pyrDown(self._levels[-1]))
+        return self._levels[level]
+
+    @property
+    def built(self) -> int:
+        """Levels made so far."""
+        return len(self._levels)
+
+
 def sample_trilinear(pyramid: list[np.ndarray], uv: np.ndarray, footprint: np.ndarray) -> np.ndarray:
     """Sample (N, 3) colours at COLMAP pixel coordinates uv (N, 2), footprint (N,) in photo pixels.
 
