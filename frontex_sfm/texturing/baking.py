@@ -341,9 +341,14 @@ def _edge_columns(bounds, sl: slice) -> dict[str, np.ndarray]:
         second = np.where(kind[2] & (first < 2), 2, np.where(kind[1] & (first < 1), 1, first))
         none = ~(kind[0] | kind[1] | kind[2])
         for j, pick in enumerate((first, second)):
-            columns[f"q{side}{j}"] = np.where(none, 0.0, np.choose(pick, q))
+            is0, is1 = pick == 0, pick == 1
+
+            def edge(values):  # values[pick] (np.choose is slower)
+                return np.where(is0, values[0], np.where(is1, values[1], values[2]))
+
+            columns[f"q{side}{j}"] = np.where(none, 0.0, edge(q))
             for name in ("in", "touch"):
-                columns[f"r{side}{name}{j}"] = np.where(none, empty, np.choose(pick, r[name]))
+                columns[f"r{side}{name}{j}"] = np.where(none, empty, edge(r[name]))
     for name in ("in", "touch"):
         columns["row0" + name], columns["row1" + name] = row_first[name], row_last[name]
     return columns
@@ -378,14 +383,14 @@ def _owned_texels(code: np.ndarray, spans: list[_Span], width: int, corner_texel
         span, keep, end = job
         sl = slice(end - len(keep), end)
         lin_k, face_k, px_k, py_k, border_k = lin[sl], face[sl], px[sl], py[sl], border[sl]
-        np.take(span.lin, keep, out=lin_k)
-        np.take(span.fid, keep, out=face_k)
+        np.take(span.lin, keep, out=lin_k, mode="clip")  # "raise" would buffer the output
+        np.take(span.fid, keep, out=face_k, mode="clip")
         np.less(code[lin_k], 0, out=border_k)
         row = lin_k // np.int32(width)
-        np.subtract(lin_k, row * np.int32(width), out=row)
-        np.add(row, np.float32(0.5), out=px_k)
-        np.floor_divide(lin_k, np.int32(width), out=row)
         np.add(row, np.float32(0.5), out=py_k)
+        np.multiply(row, np.int32(width), out=row)
+        np.subtract(lin_k, row, out=row)
+        np.add(row, np.float32(0.5), out=px_k)
         b = np.flatnonzero(border_k)
         if len(b):
             p = clamp_to_triangles(np.stack([px_k[b], py_k[b]], axis=1).astype(np.float64), corner_texel[face_k[b]])
