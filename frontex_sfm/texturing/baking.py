@@ -17,10 +17,13 @@ colour and not the sky's. The photo is sampled with a filter matched to the texe
 trilinear interpolation in a Gaussian pyramid (cv2.pyrDown) at the level where one texel covers
 about one pixel, never point sampling.
 
-Two passes, each one work item per photo on ``threads`` threads (texturing/parallel.py; results
-are combined in photo order, so the output does not depend on the thread count): the visibility
-pass needs only the depth maps; the painting pass streams the photos (a few photos and their
-pyramids in memory at a time) and paints, per page, only the texels that photo paints, their
+The page's texels are found in chunks of (face, row) pairs, then two passes run, all on
+``threads`` threads (texturing/parallel.py) in work items whose sizes are fixed and whose results
+are combined in item order, so the output does not depend on the thread count: the visibility
+pass needs only the depth maps (the faces' best photo tested in jobs of about BEST_JOB texels,
+later candidates one job per photo); the painting pass streams the photos (one item per photo,
+those that paint the most first; a few photos and their pyramids in memory at a time, pyramid
+levels made as they are read) and paints, per page, only the texels that photo paints, their
 homographies evaluated in float32 relative to each face's first corner.
 
 Texel conventions: see atlas.py (texel (i, j) centre at (i + 0.5, j + 0.5), y down).
@@ -999,6 +1002,7 @@ def bake(vertices: np.ndarray, faces: np.ndarray, atlas: Atlas, candidates: View
     lap("paint")
     # Thread seconds (summed over the photos, not wall): the floor of the painting part.
     seconds["(decode, summed)"] = sum(d for d, _ in baker.photo_seconds.values())
+    # (The levels are made as the samples read them, inside the painting: this is their start.)
     seconds["(pyramid, summed)"] = sum(p for _, p in baker.photo_seconds.values())
     painted = [(vo >= 0) & ~skipped[np.maximum(vo, 0)] if skipped.any() else vo >= 0
                for vo in baker.view_of]
