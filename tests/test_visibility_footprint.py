@@ -49,7 +49,7 @@ def test_footprint_cast_equals_the_full_cast(vase, case):
         "behind": _view([mid[0], mid[1], top - 0.05], mid + [2.0, 0.0, -0.5]),  # vertices behind
     }
     view = views[case]
-    got = vis.render_depth(caster, view, 400).depth
+    got = vis.render_depth(caster, view, 400, interpolate=False).depth
     ref = _full_cast(caster, view, 400)
     assert got.dtype == ref.dtype and got.tobytes() == ref.tobytes()
     if case in ("ring", "beside"):

@@ -19,7 +19,7 @@ def _raster(vertices, faces, view, max_side):
 
 
 def _compare(vertices, faces, view, max_side=400, tol=1e-5):
-    ref = render_depth(RayCaster(vertices, faces), view, max_side).depth
+    ref = render_depth(RayCaster(vertices, faces), view, max_side, interpolate=False).depth
     got = _raster(vertices, faces, view, max_side)
     both = np.isfinite(ref) & np.isfinite(got)
     mismatch = np.isfinite(ref) != np.isfinite(got)
@@ -99,7 +99,7 @@ def test_a_camera_inside_the_mesh_is_ray_cast(monkeypatch):
     h, w = buffer_shape(inside, 400)
     assert ZBuffer(s.vertices, s.faces).depth(inside.R, inside.center, inside.K, (h, w),
                                               np.array([1.0, 1.0])) is None
-    ref = render_depth(RayCaster(s.vertices, s.faces), inside, 400).depth
+    ref = render_depth(RayCaster(s.vertices, s.faces), inside, 400).depth  # the renderer's own cast
     got = DepthRenderer(s.vertices, s.faces).render(inside, 400).depth
     assert np.isfinite(ref).all()  # the vase's inside all around
     np.testing.assert_array_equal(got, ref)

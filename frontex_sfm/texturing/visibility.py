@@ -193,13 +193,31 @@ def _footprint(caster: RayCaster, view: View, shape: tuple[int, int], scale: np.
     return j0, j1
 
 
-def _pinhole_depth(caster: RayCaster, view: View, shape: tuple[int, int], scale: np.ndarray) -> np.ndarray:
+#: Cast only the pixels of one checkerboard colour first and take each pixel of the other from its
+#: four cast neighbours (inverse depth, their mean) where the two pairs agree to this share of
+#: their sum; the other pixels are cast (:func:`_pinhole_depth`).
+INTERPOLATE_AGREE = 3e-5
+
+
+def _pinhole_depth(caster: RayCaster, view: View, shape: tuple[int, int], scale: np.ndarray,
+                   interpolate: bool = True) -> np.ndarray:
     """(h, w) float32 ray-cast depth of a pinhole photo: K^-1 [u v 1] is separable over the
     pixel grid, R^T (x, y, 1) = x R0 + y R1 + R2, with camera-frame z = 1, so the hit parameter
     is the depth z. Only the pixels of the footprint (:func:`_footprint`) are cast. The
     directions are built as three component planes (float64 sums stored as float32) and handed
     to Embree as a strided (N, 3) view: an interleaved (h, w, 3) array costs a numpy loop of
-    length 3 per pixel."""
+    length 3 per pixel.
+
+    ``interpolate``: cast the pixels with even ``row + column`` only, then every odd pixel whose
+    four neighbours (left, right, up, down) all hit and agree -- the inverse depth of a plane is
+    affine in the pixel grid, so the means of the left-right and up-down pairs are equal on a
+    plane (to rounding) and differ across a crease or a step -- gets the mean of the four inverse
+    depths (exact on planes to float32 rounding, off by the surface's curvature over a pixel,
+    1e-6 of the depth on the bench scenes' curved meshes, elsewhere); the odd pixels whose
+    neighbours disagree, miss or lie outside the map are cast. Half the rays, on meshes seen
+    whole. What it can miss: an occluder that only odd pixels would hit (a diagonal wire under
+    a pixel wide, aligned with the grid); any one pixel wide horizontal or vertical one hits
+    even pixels, disagrees with the surface behind and gets its odd pixels cast."""
     h, w = shape
     K, R = view.K, view.R
     x = ((np.arange(w) + 0.5) * scale[0] - K[0, 2]) / K[0, 0]
@@ -220,29 +238,80 @@ def _pinhole_depth(caster: RayCaster, view: View, shape: tuple[int, int], scale:
         np.add((x[c0:c1] * R[0, k])[None, :], (y[r0:r1] * R[1, k] + R[2, k])[:, None], out=planes[k],
                casting="same_kind")
     planes = planes.reshape(3, -1)
-    window = depth[r0:r1, c0:c1]
+    window = np.full((r1 - r0, c1 - c0), np.inf, dtype=np.float32)  # contiguous: filled through flat indices
+    inside = None
     if span is not None:
         cols = np.arange(c0, c1)
         inside = (cols[None, :] >= j0[r0:r1, None]) & (cols[None, :] <= j1[r0:r1, None])
-        if inside.mean() < SPAN_GATHER_BELOW:
-            idx = np.flatnonzero(inside)
-            cast = np.full(inside.size, np.inf, dtype=np.float32)
-            picked = np.empty((3, len(idx)), dtype=np.float32)
-            for k in range(3):  # three 1-D gathers (a 2-D fancy index along axis 1 is slower)
-                picked[k] = planes[k][idx]
-            cast[idx] = caster.depth_along(view.center, picked.T)
-            window[...] = cast.reshape(window.shape)
-            return depth
-    window[...] = caster.depth_along(view.center, planes.T).reshape(window.shape)
+        if inside.all():
+            inside = None
+    if interpolate and min(window.shape) >= 3:
+        _checkerboard_cast(caster, view, planes, window, inside, (r0 + c0) & 1)
+    elif inside is not None and inside.mean() < SPAN_GATHER_BELOW:
+        _cast_at(caster, view, planes, window, np.flatnonzero(inside))
+    else:
+        window = caster.depth_along(view.center, planes.T).reshape(window.shape)
+    depth[r0:r1, c0:c1] = window
     return depth
 
 
-def render_depth(caster: RayCaster, view: View, max_side: int = 1024) -> DepthMap:
-    """Ray cast the depth map of one photo through its full camera model."""
+def _cast_at(caster: RayCaster, view: View, planes: np.ndarray, window: np.ndarray, idx: np.ndarray) -> None:
+    """Cast the pixels ``idx`` (flat indices into ``window``, (n,) int) of ``window`` (rows x
+    columns float32, C-contiguous, written in place) along the directions ``planes`` (3,
+    window.size)."""
+    if not len(idx):
+        return
+    picked = np.empty((3, len(idx)), dtype=np.float32)
+    for k in range(3):  # three 1-D gathers (a 2-D fancy index along axis 1 is slower)
+        picked[k] = planes[k][idx]
+    window.reshape(-1)[idx] = caster.depth_along(view.center, picked.T)
+
+
+def _checkerboard_cast(caster: RayCaster, view: View, planes: np.ndarray, window: np.ndarray,
+                       inside: np.ndarray | None, parity: int) -> None:
+    """:func:`_pinhole_depth`'s ``interpolate``: fill ``window`` (rows x columns float32, all
+    inf, written in place) from casts at its even pixels (``(row + column + parity)`` even,
+    ``parity`` that of the window's first pixel in the map), the mean inverse depth of four
+    agreeing neighbours and casts at the other odd pixels. ``inside``: (rows, columns) bool
+    the pixels that may hit (None: all)."""
+    n_rows, n_cols = window.shape
+    even = np.zeros(window.shape, dtype=bool)
+    even[0::2, parity::2] = True
+    even[1::2, 1 - parity::2] = True
+    if inside is None:
+        _cast_at(caster, view, planes, window, np.flatnonzero(even))
+        odd = ~even
+    else:
+        _cast_at(caster, view, planes, window, np.flatnonzero(even & inside))
+        odd = inside & ~even
+    # Inverse depths padded by a row and a column of 0 (a miss) all round: a pixel on the
+    # window's edge has a neighbour outside the footprint (a miss, known without casting) or
+    # outside the map, and is cast.
+    inv = np.zeros((n_rows + 2, n_cols + 2), dtype=np.float32)
+    np.divide(np.float32(1.0), window, out=inv[1:-1, 1:-1])  # inf -> 0; odd pixels are inf still
+    left, right = inv[1:-1, :-2], inv[1:-1, 2:]
+    up, down = inv[:-2, 1:-1], inv[2:, 1:-1]
+    across = left + right
+    along = up + down
+    lowest = np.minimum(np.minimum(left, right), np.minimum(up, down))
+    total = across + along
+    agree = np.abs(across - along)
+    ok = np.less_equal(agree, np.float32(INTERPOLATE_AGREE) * total)
+    ok &= lowest > 0
+    ok &= odd
+    # Mean of the four inverse depths, as a depth: 4 / their sum.
+    np.divide(np.float32(4.0), total, out=window, where=ok)
+    odd &= ~ok
+    _cast_at(caster, view, planes, window, np.flatnonzero(odd))
+
+
+def render_depth(caster: RayCaster, view: View, max_side: int = 1024, interpolate: bool = True) -> DepthMap:
+    """Ray cast the depth map of one photo through its full camera model (pinhole cameras:
+    ``interpolate`` as :func:`_pinhole_depth`; False casts every pixel of the footprint)."""
     h, w = buffer_shape(view, max_side)
     scale = np.array([view.width / w, view.height / h])
     if view.is_pinhole:
-        return _depth_map(_pinhole_depth(caster, view, (h, w), scale), scale, view)
+        return _depth_map(_pinhole_depth(caster, view, (h, w), scale, interpolate), scale, view)
     cols, rows = np.meshgrid(np.arange(w) + 0.5, np.arange(h) + 0.5)
     pixels = np.stack([cols.ravel() * scale[0], rows.ravel() * scale[1]], axis=1)
     normalized = np.asarray(view.camera.cam_from_img(pixels), dtype=np.float64).reshape(-1, 2)
