@@ -26,7 +26,7 @@ from .texturing.baking import bake
 from .texturing.density import plan_density
 from .texturing.seams import seam_steps
 from .texturing.view_selection import select_views
-from .texturing.visibility import DepthRenderer, render_depth_maps
+from .texturing.visibility import DepthRenderer, caster_for, render_depth_maps, start_caster_build
 from .textured_mesh import TexturedMesh
 
 __all__ = ["Scene", "load_scene", "texture", "summary_lines", "check_output_dir", "write_outputs",
@@ -55,6 +55,9 @@ def texture(scene: Scene, options: TextureOptions | None = None, **overrides) ->
     if not views:
         raise FrontexError("no photos to texture from.")
     vertices = np.asarray(scene.vertices, dtype=np.float64)
+    # The depth maps' Embree tree builds on a thread during the mesh check (used if it keeps every face).
+    caster_build = start_caster_build(vertices, scene.faces, views, options.visibility_resolution,
+                                      threads=options.threads)
     with timer.stage("mesh check"):
         mesh_check = check_mesh(vertices, scene.faces, str(scene.mesh_path or "mesh"))
         require_faces(mesh_check, str(scene.mesh_path or "the mesh"))
@@ -75,7 +78,7 @@ def texture(scene: Scene, options: TextureOptions | None = None, **overrides) ->
         if summary["non_manifold_edges"]:
             log.warning("mesh: %d non-manifold edges (textured anyway)", summary["non_manifold_edges"])
     with timer.stage("visibility"):
-        depth_renderer = DepthRenderer(vertices, faces)
+        depth_renderer = DepthRenderer(vertices, faces, caster=caster_for(caster_build, faces))
         depth_maps = render_depth_maps(vertices, faces, views, options.visibility_resolution,
                                        threads=options.threads, renderer=depth_renderer)
     with timer.stage("view selection"):

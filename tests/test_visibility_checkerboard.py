@@ -115,3 +115,16 @@ def test_a_dense_curved_mesh_within_its_curvature(where, monkeypatch):
     near_got = vis._depth_map(got, np.array([1.0, 1.0]), view).near
     hit = np.isfinite(ref)
     assert ((ref[hit] * 0.99 <= near_ref[hit]) == (ref[hit] * 0.99 <= near_got[hit])).mean() > 0.999
+
+
+def test_a_camera_with_lens_distortion(monkeypatch):
+    s = syn.curved_scene(n_faces=20000, n_views=1)
+    mid = s.vertices.mean(axis=0)
+    R, t = look_at(mid + np.array([2.0, 0.4, 0.3]), mid)
+    view = make_view("d", "OPENCV", W, H, [F, F, W / 2, H / 2, -0.2, 0.05, 0.001, -0.001], R, t)
+    assert not view.is_pinhole
+    ref, got, rays = _both(s.vertices, s.faces, view, monkeypatch)
+    assert np.isfinite(ref).mean() > 0.1
+    rel = _relative_error(ref, got)
+    assert rel.max() < 5e-3 and np.percentile(rel, 99) < 2e-4
+    assert rays[1] < 0.6 * rays[0]  # (no footprint: every pixel of the photo is a candidate)

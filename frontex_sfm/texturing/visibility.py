@@ -25,13 +25,14 @@ from __future__ import annotations
 
 import threading
 from dataclasses import dataclass
+from typing import Callable
 
 import cv2
 import numpy as np
 
 from ..cameras.view import View, cam_to_img, world_to_cam
 from ..progress import Progress
-from .parallel import thread_map
+from .parallel import in_background, thread_map
 from .zbuffer import ZBuffer
 
 
@@ -213,11 +214,15 @@ def _pinhole_depth(caster: RayCaster, view: View, shape: tuple[int, int], scale:
     affine in the pixel grid, so the means of the left-right and up-down pairs are equal on a
     plane (to rounding) and differ across a crease or a step -- gets the mean of the four inverse
     depths (exact on planes to float32 rounding, off by the surface's curvature over a pixel,
-    1e-6 of the depth on the bench scenes' curved meshes, elsewhere); the odd pixels whose
-    neighbours disagree, miss or lie outside the map are cast. Half the rays, on meshes seen
-    whole. What it can miss: an occluder that only odd pixels would hit (a diagonal wire under
-    a pixel wide, aligned with the grid); any one pixel wide horizontal or vertical one hits
-    even pixels, disagrees with the surface behind and gets its odd pixels cast."""
+    1e-6 of the depth on the bench scenes' curved meshes, elsewhere), every odd pixel whose four
+    neighbours miss is a miss, and the other odd pixels (some neighbours hit, or they disagree)
+    are cast. Half the rays, or a little more. What it can miss: an occluder that only odd
+    pixels would hit (a diagonal wire under a pixel wide, aligned with the grid, or a speck
+    under a pixel); any one pixel wide horizontal or vertical one hits even pixels, disagrees
+    with the surface behind and gets its odd pixels cast. Where the pairs agree but the pixel is
+    off their plane (at an occluder's inner corner, two neighbours on it and two behind in an
+    L) its depth lies between theirs: the 3 x 3 minimum the visibility test reads changes at a
+    pixel or so per corner, to the nearer side."""
     h, w = shape
     K, R = view.K, view.R
     x = ((np.arange(w) + 0.5) * scale[0] - K[0, 2]) / K[0, 0]
@@ -302,12 +307,14 @@ def _checkerboard_cast(caster: RayCaster, view: View, planes: np.ndarray, window
     # Mean of the four inverse depths, as a depth: 4 / their sum.
     np.divide(np.float32(4.0), total, out=window, where=ok)
     odd &= ~ok
+    odd &= total > 0  # four misses around: a miss (inf already)
     _cast_at(caster, view, planes, window, np.flatnonzero(odd))
 
 
 def render_depth(caster: RayCaster, view: View, max_side: int = 1024, interpolate: bool = True) -> DepthMap:
-    """Ray cast the depth map of one photo through its full camera model (pinhole cameras:
-    ``interpolate`` as :func:`_pinhole_depth`; False casts every pixel of the footprint)."""
+    """Ray cast the depth map of one photo through its full camera model. ``interpolate``: the
+    checkerboard of :func:`_pinhole_depth` (for cameras with lens distortion too); False casts
+    every pixel (pinhole cameras: of the footprint)."""
     h, w = buffer_shape(view, max_side)
     scale = np.array([view.width / w, view.height / h])
     if view.is_pinhole:
@@ -316,6 +323,15 @@ def render_depth(caster: RayCaster, view: View, max_side: int = 1024, interpolat
     pixels = np.stack([cols.ravel() * scale[0], rows.ravel() * scale[1]], axis=1)
     normalized = np.asarray(view.camera.cam_from_img(pixels), dtype=np.float64).reshape(-1, 2)
     valid = np.isfinite(normalized).all(axis=1)
+    if interpolate and min(h, w) >= 3:
+        # The checkerboard as for pinhole photos: the inverse depth of a plane is affine in the
+        # normalised coordinates, which lens distortion bends a little from pixel to pixel (what
+        # bends more than the agreement allows is cast).
+        planes = np.ascontiguousarray((np.concatenate([normalized, np.ones((len(normalized), 1))], axis=1)
+                                       @ view.R).T, dtype=np.float32)
+        depth = np.full((h, w), np.inf, dtype=np.float32)
+        _checkerboard_cast(caster, view, planes, depth, valid.reshape(h, w), 0)
+        return _depth_map(depth, scale, view)
     dirs = np.concatenate([normalized, np.ones((len(normalized), 1))], axis=1)[valid] @ view.R
     depth = np.full(h * w, np.inf, dtype=np.float32)
     depth[valid] = caster.depth_along(view.center, dirs)
@@ -419,12 +435,13 @@ class DepthRenderer:
 
     Args:
         vertices: (V, 3) float64, scene frame; faces: (F, 3) int, every face occludes.
+        caster: a RayCaster of the same vertices and faces already built, if there is one.
     """
 
-    def __init__(self, vertices: np.ndarray, faces: np.ndarray):
+    def __init__(self, vertices: np.ndarray, faces: np.ndarray, caster: RayCaster | None = None):
         self._vertices, self._faces = vertices, faces
         self._zbuffer: ZBuffer | None = None
-        self._caster: RayCaster | None = None
+        self._caster: RayCaster | None = caster  # (one of these vertices and faces, e.g. a CasterBuild's)
         self._lock = threading.Lock()
 
     def _ray_caster(self) -> RayCaster:
@@ -464,6 +481,46 @@ class DepthRenderer:
             self._zbuffer = ZBuffer(self._vertices, self._faces)
         if not all(raster):
             self._ray_caster()
+
+
+@dataclass
+class CasterBuild:
+    """A RayCaster of ``faces`` on its way (:func:`start_caster_build`); ``get()`` waits for it."""
+
+    faces: np.ndarray
+    get: Callable[[], RayCaster]
+
+
+def start_caster_build(vertices: np.ndarray, faces, views: list[View], max_side: int = 1024,
+                       threads: int | None = None) -> CasterBuild | None:
+    """Start building the Embree tree of ``faces`` on a thread of its own (parallel.in_background;
+    with one thread it is built on ``get()``), so it costs no wall time while the caller does
+    other work (the mesh check; embreex copies the mesh holding the GIL, about half the build,
+    then builds the tree without it). Only when the depth maps will need it and the input is
+    safe for Embree as it is: finite vertices, an (F, 3) integer array of indices in range (else
+    None: the renderer builds the tree of the checked faces itself). Use it only if the check
+    keeps every face (:func:`caster_for`): the same vertices and faces give the same tree."""
+    vertices = np.asarray(vertices)
+    faces = np.asarray(faces)
+    if (faces.ndim != 2 or faces.shape[1] != 3 or not len(faces) or faces.dtype.kind not in "iu"
+            or vertices.ndim != 2 or vertices.shape[1] != 3):
+        return None
+    probe = DepthRenderer(vertices, faces)
+    if all(probe.rasterises(v, max_side) for v in views):
+        return None  # no depth map is ray cast: no tree
+    if int(faces.min()) < 0 or int(faces.max()) >= len(vertices) or not np.isfinite(vertices).all():
+        return None
+    return CasterBuild(faces, in_background(RayCaster, vertices, faces, threads=threads))
+
+
+def caster_for(build: CasterBuild | None, faces: np.ndarray) -> RayCaster | None:
+    """``build``'s caster if it was built of exactly ``faces`` (every face kept), else None
+    (the build is left to finish on its thread and dropped)."""
+    if build is None:
+        return None
+    if build.faces.shape != faces.shape or not np.array_equal(build.faces, faces):
+        return None
+    return build.get()
 
 
 def render_depth_maps(vertices: np.ndarray, faces: np.ndarray, views: list[View], max_side: int = 1024,
