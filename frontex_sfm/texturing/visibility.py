@@ -389,14 +389,16 @@ def _window_slope(d: np.ndarray, finite: np.ndarray, pixel_angle: float) -> np.n
                 step = np.abs(d[:, 1:] - d[:, :-1])
                 np.fmin(step[:, :-1], step[:, 1:], out=g[:, 1:-1])
                 g[:, 0], g[:, -1] = step[:, 0], step[:, -1]
-            # Non-finite steps count as 0: squared and summed only where finite (g >= 0, so
-            # g < inf is exactly "finite").
+            # Non-finite steps count as 0 (g >= 0, so g < inf is exactly "finite"). Selected
+            # after squaring rather than through where= (numpy's masked loops cost several
+            # times the plain ones): the same sums.
             np.less(g, np.inf, out=ok)
-            np.multiply(g, g, out=g, where=ok)
-            np.add(g2, g, out=g2, where=ok)
+            np.multiply(g, g, out=g)
+            g2 += np.where(ok, g, np.float32(0.0))
         slope = np.sqrt(g2, out=g2)
-        np.minimum(slope, np.float32(MAX_SLOPE_TAN * pixel_angle) * d, out=slope, where=finite)
-    np.copyto(slope, 0.0, where=~finite)
+        # The cap is inf where there is no hit (d = inf); those pixels are then set to 0.
+        np.minimum(slope, np.float32(MAX_SLOPE_TAN * pixel_angle) * d, out=slope)
+    np.multiply(slope, finite, out=slope)
     return slope
 
 
