@@ -268,7 +268,7 @@ def _cast_at(caster: RayCaster, view: View, planes: np.ndarray, window: np.ndarr
         return
     picked = np.empty((3, len(idx)), dtype=np.float32)
     for k in range(3):  # three 1-D gathers (a 2-D fancy index along axis 1 is slower)
-        picked[k] = planes[k][idx]
+        np.take(planes[k], idx, out=picked[k])
     window.reshape(-1)[idx] = caster.depth_along(view.center, picked.T)
 
 
@@ -304,8 +304,11 @@ def _checkerboard_cast(caster: RayCaster, view: View, planes: np.ndarray, window
     ok = np.less_equal(agree, np.float32(INTERPOLATE_AGREE) * total)
     ok &= lowest > 0
     ok &= odd
-    # Mean of the four inverse depths, as a depth: 4 / their sum.
-    np.divide(np.float32(4.0), total, out=window, where=ok)
+    # Mean of the four inverse depths, as a depth: 4 / their sum (computed everywhere and
+    # selected: numpy's masked where= loops cost several times the plain ones).
+    with np.errstate(divide="ignore"):
+        mean = np.divide(np.float32(4.0), total)
+    np.copyto(window, mean, where=ok)
     odd &= ~ok
     odd &= total > 0  # four misses around: a miss (inf already)
     _cast_at(caster, view, planes, window, np.flatnonzero(odd))
