@@ -298,11 +298,14 @@ def _checkerboard_cast(caster: RayCaster, view: View, planes: np.ndarray, window
     up, down = inv[:-2, 1:-1], inv[2:, 1:-1]
     across = left + right
     along = up + down
-    lowest = np.minimum(np.minimum(left, right), np.minimum(up, down))
     total = across + along
     agree = np.abs(across - along)
     ok = np.less_equal(agree, np.float32(INTERPOLATE_AGREE) * total)
-    ok &= lowest > 0
+    hit = inv > 0  # all four neighbours must hit (bool passes cost less than float minima)
+    ok &= hit[1:-1, :-2]
+    ok &= hit[1:-1, 2:]
+    ok &= hit[:-2, 1:-1]
+    ok &= hit[2:, 1:-1]
     ok &= odd
     # Mean of the four inverse depths, as a depth: 4 / their sum (computed everywhere and
     # selected: numpy's masked where= loops cost several times the plain ones).
