@@ -57,14 +57,30 @@ def run(ws: Path, threads: int | None) -> tuple[Clock, dict]:
     from frontex_sfm.texturing.view_selection import select_views
     from frontex_sfm.texturing.visibility import DepthRenderer, buffer_shape, render_depth_maps
 
+    import threading
+
+    from frontex_sfm.texturing.visibility import RayCaster
+
     scene, vertices, faces, areas, normals = checked_mesh(ws)
     options = TextureOptions(threads=threads)
     views = scene.views
     clock = Clock()
-    with clock.stage("visibility"):
-        renderer = DepthRenderer(vertices, faces)
-        maps = render_depth_maps(vertices, faces, views, options.visibility_resolution, threads=options.threads,
-                                 renderer=renderer)
+    # Rays Embree really casts (the footprint and the checkerboard leave many pixels out).
+    cast, lock, depth_along = [0], threading.Lock(), RayCaster.depth_along
+
+    def counted(self, origin, directions):
+        with lock:
+            cast[0] += len(np.asarray(directions).reshape(-1, 3))
+        return depth_along(self, origin, directions)
+
+    RayCaster.depth_along = counted
+    try:
+        with clock.stage("visibility"):
+            renderer = DepthRenderer(vertices, faces)
+            maps = render_depth_maps(vertices, faces, views, options.visibility_resolution,
+                                     threads=options.threads, renderer=renderer)
+    finally:
+        RayCaster.depth_along = depth_along
     with clock.stage("view selection"):
         candidates = select_views(views, maps, vertices, faces, normals, areas, score=options.score,
                                   min_angle_cos=options.min_angle_cos, depth_tolerance=options.depth_tolerance,
@@ -90,7 +106,7 @@ def run(ws: Path, threads: int | None) -> tuple[Clock, dict]:
             setattr(seams_mod, attr, fn)
     pixels = sum(int(np.prod(buffer_shape(v, options.visibility_resolution))) for v in views)
     raster = sum(renderer.rasterises(v, options.visibility_resolution) for v in views)
-    facts = {"faces": len(faces), "photos": len(views), "rays": pixels, "rasterised": raster,
+    facts = {"faces": len(faces), "photos": len(views), "rays": pixels, "cast": cast[0], "rasterised": raster,
              "photo_pixels": sum(v.width * v.height for v in views)}
     return clock, facts
 
@@ -117,7 +133,9 @@ def main() -> None:
             print(f"{name}: {facts['faces']} faces, {facts['photos']} photos "
                   f"({facts['rasterised']} depth maps rasterised); wall/CPU s: {stages}", flush=True)
             fp = facts["faces"] * facts["photos"]
-            print(f"{name} rates (per CPU s): visibility {facts['rays'] / c['visibility'] / 1e6:.1f} M rays, "
+            print(f"{name}: {facts['cast'] / 1e6:.2f} M rays cast for {facts['rays'] / 1e6:.2f} M depth-map pixels",
+                  flush=True)
+            print(f"{name} rates (per CPU s): visibility {facts['rays'] / c['visibility'] / 1e6:.1f} M pixels, "
                   f"view selection {fp / c['view selection'] / 1e6:.1f} M face-photos, "
                   f"seams {fp / c['seams'] / 1e6:.2f} M face-photos", flush=True)
             budget = BUDGETS[name]
