@@ -1,11 +1,12 @@
 """Visibility: which points of the mesh each photo really sees.
 
 For every photo a depth map is made at a reduced resolution, through the full COLMAP camera
-model: the depth of the first face along the ray through every buffer pixel centre. For pinhole
-cameras (SIMPLE_PINHOLE, PINHOLE) the mesh is rasterised (zbuffer.py: the same depths, about
-half the cost on meshes of large faces) unless it has more than RASTER_FACES_PER_PIXEL (0.06)
-faces per depth-map pixel; for those and for cameras with lens distortion the rays are cast with
-Embree (embreex). A 3D point is seen by the photo when it projects inside the image, lies in
+model: the depth of the first face along the ray through every buffer pixel centre (ray cast
+maps cast half the pixels and take most others from their neighbours where these lie on one
+plane, :func:`_pinhole_depth`). For pinhole cameras (SIMPLE_PINHOLE, PINHOLE) the mesh is
+rasterised (zbuffer.py: the same depths, about half the cost on meshes of large faces) unless it
+has more than RASTER_FACES_PER_PIXEL (0.06) faces per depth-map pixel; for those and for cameras
+with lens distortion the rays are cast with Embree (embreex). A 3D point is seen by the photo when it projects inside the image, lies in
 front of the camera, and nothing in the depth map's 3x3 neighbourhood of its pixel is nearer
 than ``(1 - depth_tolerance)`` times its depth. The 3x3 minimum keeps points just behind an
 occluder's silhouette from counting as seen (their photo pixels mix in the occluder). Baking's
@@ -213,8 +214,9 @@ def _pinhole_depth(caster: RayCaster, view: View, shape: tuple[int, int], scale:
     four neighbours (left, right, up, down) all hit and agree -- the inverse depth of a plane is
     affine in the pixel grid, so the means of the left-right and up-down pairs are equal on a
     plane (to rounding) and differ across a crease or a step -- gets the mean of the four inverse
-    depths (exact on planes to float32 rounding, off by the surface's curvature over a pixel,
-    1e-6 of the depth on the bench scenes' curved meshes, elsewhere), every odd pixel whose four
+    depths (exact on planes to float32 rounding, elsewhere off by the surface's bend over a
+    pixel: on the bench scenes' curved meshes a median 1e-6 of the depth, 99.9 % under 1.5e-4,
+    at most 3e-3, against the 1 % depth tolerance), every odd pixel whose four
     neighbours miss is a miss, and the other odd pixels (some neighbours hit, or they disagree)
     are cast. Half the rays, or a little more. What it can miss: an occluder that only odd
     pixels would hit (a diagonal wire under a pixel wide, aligned with the grid, or a speck
