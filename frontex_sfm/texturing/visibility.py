@@ -6,18 +6,18 @@ maps cast half the pixels and take most others from their neighbours where these
 plane, :func:`_pinhole_depth`). For pinhole cameras (SIMPLE_PINHOLE, PINHOLE) the mesh is
 rasterised (zbuffer.py: the same depths, about half the cost on meshes of large faces) unless it
 has more than RASTER_FACES_PER_PIXEL (0.06) faces per depth-map pixel; for those and for cameras
-with lens distortion the rays are cast with Embree (embreex). A 3D point is seen by the photo when it projects inside the image, lies in
-front of the camera, and nothing in the depth map's 3x3 neighbourhood of its pixel is nearer
-than ``(1 - depth_tolerance)`` times its depth. The 3x3 minimum keeps points just behind an
-occluder's silhouette from counting as seen (their photo pixels mix in the occluder). Baking's
-per-texel test (and the report's marks) also allow for the surface's own slope
-(``DepthMap.reach``): a surface seen obliquely changes its depth from pixel to pixel by ``delta
-tan(theta)`` of its depth (``delta`` the buffer pixel's angle, ``theta`` the angle from the ray:
-1.2 % at 75 degrees in a 320-pixel photo), so its own neighbours would hide it: roofs seen from
-the street came out as stripes of seen and hidden texels, filled as a smear. The samples of view
-selection and levelling keep the strict test: with the allowance, the few points it lets through
-just behind a crease (and the blurred samples of grazing views) biased the levelling of a whole
-roof towards the sky. Depth is the camera-frame z (not the ray length).
+with lens distortion the rays are cast with Embree (embreex). A 3D point is seen by the photo
+when it projects inside the image, lies in front of the camera, and nothing in the depth map's
+3x3 neighbourhood of its pixel is nearer than ``(1 - depth_tolerance)`` times its depth. The 3x3
+minimum keeps points just behind an occluder's silhouette from counting as seen (their photo
+pixels mix in the occluder). Baking's per-texel test (and the report's marks) also allow for the
+surface's own slope (``DepthMap.reach``): a surface seen obliquely changes its depth from pixel
+to pixel by ``delta tan(theta)`` of its depth (``delta`` the buffer pixel's angle, ``theta`` the
+angle from the ray: 1.2 % at 75 degrees in a 320-pixel photo), so its own neighbours would hide
+it: roofs seen from the street came out as stripes of seen and hidden texels, filled as a smear.
+The samples of view selection and levelling keep the strict test: with the allowance, the few
+points it lets through just behind a crease (and the blurred samples of grazing views) biased
+the levelling of a whole roof towards the sky. Depth is the camera-frame z (not the ray length).
 Points are tested one by one (texels, face samples), so half a facade hidden behind a pillar is
 hidden while its other half is not.
 """
