@@ -55,10 +55,10 @@ def texture(scene: Scene, options: TextureOptions | None = None, **overrides) ->
     if not views:
         raise FrontexError("no photos to texture from.")
     vertices = np.asarray(scene.vertices, dtype=np.float64)
-    # The depth maps' Embree tree builds on a thread during the mesh check (used if it keeps every face).
-    caster_build = start_caster_build(vertices, scene.faces, views, options.visibility_resolution,
-                                      threads=options.threads)
     with timer.stage("mesh check"):
+        # The depth maps' Embree tree builds on a thread during the check (used if it keeps every face).
+        caster_build = start_caster_build(vertices, scene.faces, views, options.visibility_resolution,
+                                          threads=options.threads)
         mesh_check = check_mesh(vertices, scene.faces, str(scene.mesh_path or "mesh"))
         require_faces(mesh_check, str(scene.mesh_path or "the mesh"))
         finite = np.isfinite(vertices).all(axis=1)

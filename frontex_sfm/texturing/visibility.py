@@ -49,9 +49,12 @@ class RayCaster:
     Args:
         vertices: (V, 3) float64, scene frame.
         faces: (F, 3) int, all faces of the mesh (every face occludes).
+        build: build the tree now; False leaves it to :meth:`build_tree`, which must run before
+            any query (embreex copies the mesh holding the GIL, then builds the tree without it:
+            the build can run on a thread of its own while the caller goes on).
     """
 
-    def __init__(self, vertices: np.ndarray, faces: np.ndarray):
+    def __init__(self, vertices: np.ndarray, faces: np.ndarray, build: bool = True):
         from embreex import rtcore_scene
         from embreex.mesh_construction import TriangleMesh
 
@@ -60,12 +63,18 @@ class RayCaster:
         self.offset = vertices.mean(axis=0)
         local = vertices - self.offset
         self._scene = rtcore_scene.EmbreeScene()
-        TriangleMesh(scene=self._scene, vertices=local.astype(np.float32), indices=faces.astype(np.int32))
-        # embreex builds the BVH on the first query: build it here, before any thread may query.
-        self._scene.run(np.zeros((1, 3), np.float32), np.ones((1, 3), np.float32))
-        self._local, self._faces = local, faces
         self.local_vertices32 = np.ascontiguousarray(local, dtype=np.float32)  # what Embree holds
+        TriangleMesh(scene=self._scene, vertices=self.local_vertices32, indices=faces.astype(np.int32))
+        self._local, self._faces = local, faces
         self._planes: tuple[np.ndarray, np.ndarray] | None = None
+        if build:
+            self.build_tree()
+
+    def build_tree(self) -> "RayCaster":
+        """Build the BVH (embreex builds it on the first query: here, before any thread may
+        query); returns the caster."""
+        self._scene.run(np.zeros((1, 3), np.float32), np.ones((1, 3), np.float32))
+        return self
 
     def _hit_planes(self) -> tuple[np.ndarray, np.ndarray]:
         """(F, 3) first corner and (F, 3) unnormalised normal of every face (centred frame), for
@@ -503,10 +512,10 @@ class CasterBuild:
 
 def start_caster_build(vertices: np.ndarray, faces, views: list[View], max_side: int = 1024,
                        threads: int | None = None) -> CasterBuild | None:
-    """Start building the Embree tree of ``faces`` on a thread of its own (parallel.in_background;
-    with one thread it is built on ``get()``), so it costs no wall time while the caller does
-    other work (the mesh check; embreex copies the mesh holding the GIL, about half the build,
-    then builds the tree without it). Only when the depth maps will need it and the input is
+    """Hand the mesh to Embree now (embreex copies it holding the GIL: on the calling thread,
+    where it blocks no other) and build its tree on a thread of its own (parallel.in_background;
+    with one thread it is built on ``get()``), so the build costs no wall time while the caller
+    does other work (the mesh check). Only when the depth maps will need it and the input is
     safe for Embree as it is: finite vertices, an (F, 3) integer array of indices in range (else
     None: the renderer builds the tree of the checked faces itself). Use it only if the check
     keeps every face (:func:`caster_for`): the same vertices and faces give the same tree."""
@@ -520,7 +529,7 @@ def start_caster_build(vertices: np.ndarray, faces, views: list[View], max_side:
         return None  # no depth map is ray cast: no tree
     if int(faces.min()) < 0 or int(faces.max()) >= len(vertices) or not np.isfinite(vertices).all():
         return None
-    return CasterBuild(faces, in_background(RayCaster, vertices, faces, threads=threads))
+    return CasterBuild(faces, in_background(RayCaster(vertices, faces, build=False).build_tree, threads=threads))
 
 
 def caster_for(build: CasterBuild | None, faces: np.ndarray) -> RayCaster | None:
