@@ -1,22 +1,23 @@
 """Visibility: which points of the mesh each photo really sees.
 
 For every photo a depth map is made at a reduced resolution, through the full COLMAP camera
-model: the depth of the first face along the ray through every buffer pixel centre. For pinhole
-cameras (SIMPLE_PINHOLE, PINHOLE) the mesh is rasterised (zbuffer.py: the same depths, about
-half the cost on meshes of large faces) unless it has more than RASTER_FACES_PER_PIXEL (0.06)
-faces per depth-map pixel; for those and for cameras with lens distortion the rays are cast with
-Embree (embreex). A 3D point is seen by the photo when it projects inside the image, lies in
-front of the camera, and nothing in the depth map's 3x3 neighbourhood of its pixel is nearer
-than ``(1 - depth_tolerance)`` times its depth. The 3x3 minimum keeps points just behind an
-occluder's silhouette from counting as seen (their photo pixels mix in the occluder). Baking's
-per-texel test (and the report's marks) also allow for the surface's own slope
-(``DepthMap.reach``): a surface seen obliquely changes its depth from pixel to pixel by ``delta
-tan(theta)`` of its depth (``delta`` the buffer pixel's angle, ``theta`` the angle from the ray:
-1.2 % at 75 degrees in a 320-pixel photo), so its own neighbours would hide it: roofs seen from
-the street came out as stripes of seen and hidden texels, filled as a smear. The samples of view
-selection and levelling keep the strict test: with the allowance, the few points it lets through
-just behind a crease (and the blurred samples of grazing views) biased the levelling of a whole
-roof towards the sky. Depth is the camera-frame z (not the ray length).
+model: the depth of the first face along the ray through every buffer pixel centre (ray cast
+maps cast half the pixels and take most others from their neighbours where these lie on one
+plane, :func:`_pinhole_depth`). For pinhole cameras (SIMPLE_PINHOLE, PINHOLE) the mesh is
+rasterised (zbuffer.py: the same depths, about half the cost on meshes of large faces) unless it
+has more than RASTER_FACES_PER_PIXEL (0.06) faces per depth-map pixel; for those and for cameras
+with lens distortion the rays are cast with Embree (embreex). A 3D point is seen by the photo
+when it projects inside the image, lies in front of the camera, and nothing in the depth map's
+3x3 neighbourhood of its pixel is nearer than ``(1 - depth_tolerance)`` times its depth. The 3x3
+minimum keeps points just behind an occluder's silhouette from counting as seen (their photo
+pixels mix in the occluder). Baking's per-texel test (and the report's marks) also allow for the
+surface's own slope (``DepthMap.reach``): a surface seen obliquely changes its depth from pixel
+to pixel by ``delta tan(theta)`` of its depth (``delta`` the buffer pixel's angle, ``theta`` the
+angle from the ray: 1.2 % at 75 degrees in a 320-pixel photo), so its own neighbours would hide
+it: roofs seen from the street came out as stripes of seen and hidden texels, filled as a smear.
+The samples of view selection and levelling keep the strict test: with the allowance, the few
+points it lets through just behind a crease (and the blurred samples of grazing views) biased
+the levelling of a whole roof towards the sky. Depth is the camera-frame z (not the ray length).
 Points are tested one by one (texels, face samples), so half a facade hidden behind a pillar is
 hidden while its other half is not.
 """
@@ -25,13 +26,14 @@ from __future__ import annotations
 
 import threading
 from dataclasses import dataclass
+from typing import Callable
 
 import cv2
 import numpy as np
 
 from ..cameras.view import View, cam_to_img, world_to_cam
 from ..progress import Progress
-from .parallel import thread_map
+from .parallel import in_background, thread_map
 from .zbuffer import ZBuffer
 
 
@@ -47,9 +49,12 @@ class RayCaster:
     Args:
         vertices: (V, 3) float64, scene frame.
         faces: (F, 3) int, all faces of the mesh (every face occludes).
+        build: build the tree now; False leaves it to :meth:`build_tree`, which must run before
+            any query (embreex copies the mesh holding the GIL, then builds the tree without it:
+            the build can run on a thread of its own while the caller goes on).
     """
 
-    def __init__(self, vertices: np.ndarray, faces: np.ndarray):
+    def __init__(self, vertices: np.ndarray, faces: np.ndarray, build: bool = True):
         from embreex import rtcore_scene
         from embreex.mesh_construction import TriangleMesh
 
@@ -58,12 +63,18 @@ class RayCaster:
         self.offset = vertices.mean(axis=0)
         local = vertices - self.offset
         self._scene = rtcore_scene.EmbreeScene()
-        TriangleMesh(scene=self._scene, vertices=local.astype(np.float32), indices=faces.astype(np.int32))
-        # embreex builds the BVH on the first query: build it here, before any thread may query.
-        self._scene.run(np.zeros((1, 3), np.float32), np.ones((1, 3), np.float32))
-        self._local, self._faces = local, faces
         self.local_vertices32 = np.ascontiguousarray(local, dtype=np.float32)  # what Embree holds
+        TriangleMesh(scene=self._scene, vertices=self.local_vertices32, indices=faces.astype(np.int32))
+        self._local, self._faces = local, faces
         self._planes: tuple[np.ndarray, np.ndarray] | None = None
+        if build:
+            self.build_tree()
+
+    def build_tree(self) -> "RayCaster":
+        """Build the BVH (embreex builds it on the first query: here, before any thread may
+        query); returns the caster."""
+        self._scene.run(np.zeros((1, 3), np.float32), np.ones((1, 3), np.float32))
+        return self
 
     def _hit_planes(self) -> tuple[np.ndarray, np.ndarray]:
         """(F, 3) first corner and (F, 3) unnormalised normal of every face (centred frame), for
@@ -193,13 +204,36 @@ def _footprint(caster: RayCaster, view: View, shape: tuple[int, int], scale: np.
     return j0, j1
 
 
-def _pinhole_depth(caster: RayCaster, view: View, shape: tuple[int, int], scale: np.ndarray) -> np.ndarray:
+#: Cast only the pixels of one checkerboard colour first and take each pixel of the other from its
+#: four cast neighbours (inverse depth, their mean) where the two pairs agree to this share of
+#: their sum; the other pixels are cast (:func:`_pinhole_depth`).
+INTERPOLATE_AGREE = 3e-5
+
+
+def _pinhole_depth(caster: RayCaster, view: View, shape: tuple[int, int], scale: np.ndarray,
+                   interpolate: bool = True) -> np.ndarray:
     """(h, w) float32 ray-cast depth of a pinhole photo: K^-1 [u v 1] is separable over the
     pixel grid, R^T (x, y, 1) = x R0 + y R1 + R2, with camera-frame z = 1, so the hit parameter
     is the depth z. Only the pixels of the footprint (:func:`_footprint`) are cast. The
     directions are built as three component planes (float64 sums stored as float32) and handed
     to Embree as a strided (N, 3) view: an interleaved (h, w, 3) array costs a numpy loop of
-    length 3 per pixel."""
+    length 3 per pixel.
+
+    ``interpolate``: cast the pixels with even ``row + column`` only, then every odd pixel whose
+    four neighbours (left, right, up, down) all hit and agree -- the inverse depth of a plane is
+    affine in the pixel grid, so the means of the left-right and up-down pairs are equal on a
+    plane (to rounding) and differ across a crease or a step -- gets the mean of the four inverse
+    depths (exact on planes to float32 rounding, elsewhere off by the surface's bend over a
+    pixel: on the bench scenes' curved meshes a median 1e-6 of the depth, 99.9 % under 1.5e-4,
+    at most 3e-3, against the 1 % depth tolerance), every odd pixel whose four
+    neighbours miss is a miss, and the other odd pixels (some neighbours hit, or they disagree)
+    are cast. Half the rays, or a little more. What it can miss: an occluder that only odd
+    pixels would hit (a diagonal wire under a pixel wide, aligned with the grid, or a speck
+    under a pixel); any one pixel wide horizontal or vertical one hits even pixels, disagrees
+    with the surface behind and gets its odd pixels cast. Where the pairs agree but the pixel is
+    off their plane (at an occluder's inner corner, two neighbours on it and two behind in an
+    L) its depth lies between theirs: the 3 x 3 minimum the visibility test reads changes at a
+    pixel or so per corner, to the nearer side."""
     h, w = shape
     K, R = view.K, view.R
     x = ((np.arange(w) + 0.5) * scale[0] - K[0, 2]) / K[0, 0]
@@ -220,33 +254,101 @@ def _pinhole_depth(caster: RayCaster, view: View, shape: tuple[int, int], scale:
         np.add((x[c0:c1] * R[0, k])[None, :], (y[r0:r1] * R[1, k] + R[2, k])[:, None], out=planes[k],
                casting="same_kind")
     planes = planes.reshape(3, -1)
-    window = depth[r0:r1, c0:c1]
+    window = np.full((r1 - r0, c1 - c0), np.inf, dtype=np.float32)  # contiguous: filled through flat indices
+    inside = None
     if span is not None:
         cols = np.arange(c0, c1)
         inside = (cols[None, :] >= j0[r0:r1, None]) & (cols[None, :] <= j1[r0:r1, None])
-        if inside.mean() < SPAN_GATHER_BELOW:
-            idx = np.flatnonzero(inside)
-            cast = np.full(inside.size, np.inf, dtype=np.float32)
-            picked = np.empty((3, len(idx)), dtype=np.float32)
-            for k in range(3):  # three 1-D gathers (a 2-D fancy index along axis 1 is slower)
-                picked[k] = planes[k][idx]
-            cast[idx] = caster.depth_along(view.center, picked.T)
-            window[...] = cast.reshape(window.shape)
-            return depth
-    window[...] = caster.depth_along(view.center, planes.T).reshape(window.shape)
+        if inside.all():
+            inside = None
+    if interpolate and min(window.shape) >= 3:
+        _checkerboard_cast(caster, view, planes, window, inside, (r0 + c0) & 1)
+    elif inside is not None and inside.mean() < SPAN_GATHER_BELOW:
+        _cast_at(caster, view, planes, window, np.flatnonzero(inside))
+    else:
+        window = caster.depth_along(view.center, planes.T).reshape(window.shape)
+    depth[r0:r1, c0:c1] = window
     return depth
 
 
-def render_depth(caster: RayCaster, view: View, max_side: int = 1024) -> DepthMap:
-    """Ray cast the depth map of one photo through its full camera model."""
+def _cast_at(caster: RayCaster, view: View, planes: np.ndarray, window: np.ndarray, idx: np.ndarray) -> None:
+    """Cast the pixels ``idx`` (flat indices into ``window``, (n,) int) of ``window`` (rows x
+    columns float32, C-contiguous, written in place) along the directions ``planes`` (3,
+    window.size)."""
+    if not len(idx):
+        return
+    picked = np.empty((3, len(idx)), dtype=np.float32)
+    for k in range(3):  # three 1-D gathers (a 2-D fancy index along axis 1 is slower)
+        np.take(planes[k], idx, out=picked[k])
+    window.reshape(-1)[idx] = caster.depth_along(view.center, picked.T)
+
+
+def _checkerboard_cast(caster: RayCaster, view: View, planes: np.ndarray, window: np.ndarray,
+                       inside: np.ndarray | None, parity: int) -> None:
+    """:func:`_pinhole_depth`'s ``interpolate``: fill ``window`` (rows x columns float32, all
+    inf, written in place) from casts at its even pixels (``(row + column + parity)`` even,
+    ``parity`` that of the window's first pixel in the map), the mean inverse depth of four
+    agreeing neighbours and casts at the other odd pixels. ``inside``: (rows, columns) bool
+    the pixels that may hit (None: all)."""
+    n_rows, n_cols = window.shape
+    even = np.zeros(window.shape, dtype=bool)
+    even[0::2, parity::2] = True
+    even[1::2, 1 - parity::2] = True
+    if inside is None:
+        _cast_at(caster, view, planes, window, np.flatnonzero(even))
+        odd = ~even
+    else:
+        _cast_at(caster, view, planes, window, np.flatnonzero(even & inside))
+        odd = inside & ~even
+    # Inverse depths padded by a row and a column of 0 (a miss) all round: a pixel on the
+    # window's edge has a neighbour outside the footprint (a miss, known without casting) or
+    # outside the map, and is cast.
+    inv = np.zeros((n_rows + 2, n_cols + 2), dtype=np.float32)
+    np.divide(np.float32(1.0), window, out=inv[1:-1, 1:-1])  # inf -> 0; odd pixels are inf still
+    left, right = inv[1:-1, :-2], inv[1:-1, 2:]
+    up, down = inv[:-2, 1:-1], inv[2:, 1:-1]
+    across = left + right
+    along = up + down
+    total = across + along
+    agree = np.abs(across - along)
+    ok = np.less_equal(agree, np.float32(INTERPOLATE_AGREE) * total)
+    hit = inv > 0  # all four neighbours must hit (bool passes cost less than float minima)
+    ok &= hit[1:-1, :-2]
+    ok &= hit[1:-1, 2:]
+    ok &= hit[:-2, 1:-1]
+    ok &= hit[2:, 1:-1]
+    ok &= odd
+    # Mean of the four inverse depths, as a depth: 4 / their sum (computed everywhere and
+    # selected: numpy's masked where= loops cost several times the plain ones).
+    with np.errstate(divide="ignore"):
+        mean = np.divide(np.float32(4.0), total)
+    np.copyto(window, mean, where=ok)
+    odd &= ~ok
+    odd &= total > 0  # four misses around: a miss (inf already)
+    _cast_at(caster, view, planes, window, np.flatnonzero(odd))
+
+
+def render_depth(caster: RayCaster, view: View, max_side: int = 1024, interpolate: bool = True) -> DepthMap:
+    """Ray cast the depth map of one photo through its full camera model. ``interpolate``: the
+    checkerboard of :func:`_pinhole_depth` (for cameras with lens distortion too); False casts
+    every pixel (pinhole cameras: of the footprint)."""
     h, w = buffer_shape(view, max_side)
     scale = np.array([view.width / w, view.height / h])
     if view.is_pinhole:
-        return _depth_map(_pinhole_depth(caster, view, (h, w), scale), scale, view)
+        return _depth_map(_pinhole_depth(caster, view, (h, w), scale, interpolate), scale, view)
     cols, rows = np.meshgrid(np.arange(w) + 0.5, np.arange(h) + 0.5)
     pixels = np.stack([cols.ravel() * scale[0], rows.ravel() * scale[1]], axis=1)
     normalized = np.asarray(view.camera.cam_from_img(pixels), dtype=np.float64).reshape(-1, 2)
     valid = np.isfinite(normalized).all(axis=1)
+    if interpolate and min(h, w) >= 3:
+        # The checkerboard as for pinhole photos: the inverse depth of a plane is affine in the
+        # normalised coordinates, which lens distortion bends a little from pixel to pixel (what
+        # bends more than the agreement allows is cast).
+        planes = np.ascontiguousarray((np.concatenate([normalized, np.ones((len(normalized), 1))], axis=1)
+                                       @ view.R).T, dtype=np.float32)
+        depth = np.full((h, w), np.inf, dtype=np.float32)
+        _checkerboard_cast(caster, view, planes, depth, valid.reshape(h, w), 0)
+        return _depth_map(depth, scale, view)
     dirs = np.concatenate([normalized, np.ones((len(normalized), 1))], axis=1)[valid] @ view.R
     depth = np.full(h * w, np.inf, dtype=np.float32)
     depth[valid] = caster.depth_along(view.center, dirs)
@@ -304,14 +406,16 @@ def _window_slope(d: np.ndarray, finite: np.ndarray, pixel_angle: float) -> np.n
                 step = np.abs(d[:, 1:] - d[:, :-1])
                 np.fmin(step[:, :-1], step[:, 1:], out=g[:, 1:-1])
                 g[:, 0], g[:, -1] = step[:, 0], step[:, -1]
-            # Non-finite steps count as 0: squared and summed only where finite (g >= 0, so
-            # g < inf is exactly "finite").
+            # Non-finite steps count as 0 (g >= 0, so g < inf is exactly "finite"). Selected
+            # after squaring rather than through where= (numpy's masked loops cost several
+            # times the plain ones): the same sums.
             np.less(g, np.inf, out=ok)
-            np.multiply(g, g, out=g, where=ok)
-            np.add(g2, g, out=g2, where=ok)
+            np.multiply(g, g, out=g)
+            g2 += np.where(ok, g, np.float32(0.0))
         slope = np.sqrt(g2, out=g2)
-        np.minimum(slope, np.float32(MAX_SLOPE_TAN * pixel_angle) * d, out=slope, where=finite)
-    np.copyto(slope, 0.0, where=~finite)
+        # The cap is inf where there is no hit (d = inf); those pixels are then set to 0.
+        np.minimum(slope, np.float32(MAX_SLOPE_TAN * pixel_angle) * d, out=slope)
+    np.multiply(slope, finite, out=slope)
     return slope
 
 
@@ -350,12 +454,13 @@ class DepthRenderer:
 
     Args:
         vertices: (V, 3) float64, scene frame; faces: (F, 3) int, every face occludes.
+        caster: a RayCaster of the same vertices and faces already built, if there is one.
     """
 
-    def __init__(self, vertices: np.ndarray, faces: np.ndarray):
+    def __init__(self, vertices: np.ndarray, faces: np.ndarray, caster: RayCaster | None = None):
         self._vertices, self._faces = vertices, faces
         self._zbuffer: ZBuffer | None = None
-        self._caster: RayCaster | None = None
+        self._caster: RayCaster | None = caster  # (one of these vertices and faces, e.g. a CasterBuild's)
         self._lock = threading.Lock()
 
     def _ray_caster(self) -> RayCaster:
@@ -395,6 +500,46 @@ class DepthRenderer:
             self._zbuffer = ZBuffer(self._vertices, self._faces)
         if not all(raster):
             self._ray_caster()
+
+
+@dataclass
+class CasterBuild:
+    """A RayCaster of ``faces`` on its way (:func:`start_caster_build`); ``get()`` waits for it."""
+
+    faces: np.ndarray
+    get: Callable[[], RayCaster]
+
+
+def start_caster_build(vertices: np.ndarray, faces, views: list[View], max_side: int = 1024,
+                       threads: int | None = None) -> CasterBuild | None:
+    """Hand the mesh to Embree now (embreex copies it holding the GIL: on the calling thread,
+    where it blocks no other) and build its tree on a thread of its own (parallel.in_background;
+    with one thread it is built on ``get()``), so the build costs no wall time while the caller
+    does other work (the mesh check). Only when the depth maps will need it and the input is
+    safe for Embree as it is: finite vertices, an (F, 3) integer array of indices in range (else
+    None: the renderer builds the tree of the checked faces itself). Use it only if the check
+    keeps every face (:func:`caster_for`): the same vertices and faces give the same tree."""
+    vertices = np.asarray(vertices)
+    faces = np.asarray(faces)
+    if (faces.ndim != 2 or faces.shape[1] != 3 or not len(faces) or faces.dtype.kind not in "iu"
+            or vertices.ndim != 2 or vertices.shape[1] != 3):
+        return None
+    probe = DepthRenderer(vertices, faces)
+    if all(probe.rasterises(v, max_side) for v in views):
+        return None  # no depth map is ray cast: no tree
+    if int(faces.min()) < 0 or int(faces.max()) >= len(vertices) or not np.isfinite(vertices).all():
+        return None
+    return CasterBuild(faces, in_background(RayCaster(vertices, faces, build=False).build_tree, threads=threads))
+
+
+def caster_for(build: CasterBuild | None, faces: np.ndarray) -> RayCaster | None:
+    """``build``'s caster if it was built of exactly ``faces`` (every face kept), else None
+    (the build is left to finish on its thread and dropped)."""
+    if build is None:
+        return None
+    if build.faces.shape != faces.shape or not np.array_equal(build.faces, faces):
+        return None
+    return build.get()
 
 
 def render_depth_maps(vertices: np.ndarray, faces: np.ndarray, views: list[View], max_side: int = 1024,
