@@ -13,14 +13,16 @@ memory at a time; the result is (S, K, 3) float32 for S samples and K candidates
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 
 from .. import photos
 from ..cameras.view import View
 from ..progress import Progress, log
-from .grouping import entries_of
+from .grouping import entries_of, group_keys
 from .parallel import thread_map
 from .sampling import build_pyramid, sample_trilinear
 from .view_selection import ViewCandidates
@@ -37,11 +39,28 @@ class FaceColours:
         colour: (S, K, 3) float32 RGB in 0-255 of sample s in the photo ``candidates.view[face[s], k]``,
             NaN where that photo does not see the sample (or there is no k-th candidate).
         n_faces: number of faces F.
+        entries: for colours read by patches (sample_face_colours with ``patches``): the table
+            (N + 1, 3) float32 of the (patch, photo) entries' colours (the last row: NaN, no
+            photo), the photo (N,) of each entry and the entry (F K,) of every (face,
+            candidate) pair, of which ``colour`` is the gather; else None.
     """
 
     face: np.ndarray
     colour: np.ndarray
     n_faces: int
+    entries: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+
+    def level(self, correction, view: np.ndarray, threads: int | None = 1) -> np.ndarray:
+        """``correction.apply_candidates(self.colour, view, threads)`` (levelling.ColourCorrection)
+        for the candidates ``view`` (S, K) the colours were read from: with ``entries``, each
+        (patch, photo) entry is levelled once and gathered (the same values)."""
+        if self.entries is None:
+            return correction.apply_candidates(self.colour, view, threads=threads)
+        table, photo, inverse = self.entries
+        levelled = np.concatenate([correction.apply_candidates(table[:-1, None, :], photo[:, None],
+                                                               threads=threads)[:, 0], table[-1:]])
+        out = levelled[inverse].reshape(self.n_faces, -1, 3)
+        return out if len(self.face) == self.n_faces else out[self.face]
 
     def face_means(self, colour: np.ndarray | None = None, threads: int | None = 1) -> np.ndarray:
         """(F, K, 3) float32 mean colour of each face in each candidate photo (NaN: not seen).
@@ -143,7 +162,8 @@ def sample_points(vertices: np.ndarray, faces: np.ndarray, candidates: ViewCandi
 def sample_face_colours(views: list[View], depth_maps: list[DepthMap], vertices: np.ndarray, faces: np.ndarray,
                         areas: np.ndarray, candidates: ViewCandidates, *, depth_tolerance: float = 0.01,
                         max_side: int = 1000, spacing_px: float = 6.0, blur_px: float = 1.5,
-                        max_samples: int = 1_500_000, threads: int | None = 1) -> FaceColours:
+                        max_samples: int = 1_500_000, threads: int | None = 1,
+                        patches: Callable[[], np.ndarray | None] | None = None) -> FaceColours:
     """Read the colour of every face's sample points in each of its candidate photos.
 
     Args:
@@ -155,38 +175,56 @@ def sample_face_colours(views: list[View], depth_maps: list[DepthMap], vertices:
             candidate photo (and at least half the sample spacing), in scene units for all.
         max_samples: budget of sample points.
         threads: photos sampled at once (None: all cores); the result does not depend on it.
+        patches: for dense meshes, returns the (F,) patch of every face (superfaces.patch_faces)
+            or None; called once, after the first photo is decoded (so it may wait for the
+            thread that computes them). With patches, each patch is read once in every photo
+            that is a candidate of one of its faces, at one point with a footprint of the
+            patch's size (:func:`_patch_samples`), and every face takes its patch's colours in
+            its own candidate photos (one sample per face, ``face`` = the seen faces). On a mesh
+            whose faces cover a few photo pixels each this reads a fraction of the entries
+            (relief: 0.24 M instead of 1.6 M); a patch's average colour is what the levelling
+            and the seam costs compare between photos.
     """
     K = candidates.view.shape[1]
-    face, points, spacing = sample_points(vertices, faces, candidates, areas, spacing_px=spacing_px,
-                                          max_samples=max_samples)
-    colour = np.full((len(face), K, 3), np.nan, dtype=np.float32)
-    if len(face) == 0:
-        return FaceColours(face=face, colour=colour, n_faces=len(faces))
-    cand = candidates.view[face]  # (S, K)
-    ppu = candidates.pixels_per_unit[face].astype(np.float64)
     # World footprint: blur_px reduced pixels of the coarsest candidate; the reduction factor is
     # per photo, so the footprint is set with the largest factor of the run.
     factors = np.array([reduction_factor(v, max_side) for v in views])
-    ppu_min = np.full(len(face), np.inf)  # the smallest over the candidates, column by column
-    for k in range(K):
-        np.minimum(ppu_min, np.where(cand[:, k] >= 0, ppu[:, k], np.inf), out=ppu_min)
-    radius = np.maximum(blur_px * factors.max() / np.maximum(ppu_min, 1e-12), 0.5 * spacing)
-    entries_of_photo = entries_of(cand.ravel(), len(views))
-    ppu_flat, colour_flat = ppu.ravel(), colour.reshape(-1, 3)  # views: entry s K + k
+    lock = threading.Lock()
+    shared: dict = {}
+
+    def setup() -> _Samples:
+        with lock:
+            if not shared:
+                patch = None if patches is None else patches()
+                if patch is None:
+                    shared["s"] = _face_samples(vertices, faces, areas, candidates, len(views), int(factors.max()),
+                                                spacing_px=spacing_px, blur_px=blur_px, max_samples=max_samples)
+                else:
+                    shared["s"] = _patch_samples(vertices, faces, areas, candidates, patch, len(views),
+                                                 int(factors.max()), blur_px)
+        return shared["s"]
 
     def sample_photo(v: int):
-        entries = entries_of_photo(v)  # the photo's (sample, candidate) entries (few photos: on its thread)
-        if len(entries) == 0:
-            return None
-        rows = entries // K
-        image = read_reduced(views[v], int(factors[v]))
+        if patches is None:
+            s = setup()
+            entries = s.entries_of(v)  # the photo's entries (few photos: on its thread)
+            if len(entries) == 0:
+                return None
+            image = read_reduced(views[v], int(factors[v]))
+        else:  # the patches may still be on their way: decode first
+            image = read_reduced(views[v], int(factors[v]))
+            s = setup()
+            entries = s.entries_of(v)
+            if len(entries) == 0:
+                return None
         if image is None:
             log.debug("face colours: %s cannot be read; skipped", views[v].name)
             return None
-        vis, uv = points_visible(views[v], depth_maps[v], points[rows], depth_tolerance)
+        rows = entries // K if s.owner is None else s.owner[entries]
+        vis, uv = points_visible(views[v], depth_maps[v], s.points[rows], depth_tolerance)
         entries, rows, uv = entries[vis], rows[vis], uv[vis]
         pyramid = build_pyramid(image)
-        foot = radius[rows] * ppu_flat[entries] / factors[v]  # (flat gathers: entry s K + k)
+        foot = s.radius[rows] * s.ppu[entries] / factors[v]  # (flat gathers)
         return entries, sample_trilinear(pyramid, uv / factors[v], foot)
 
     # Photos are read and sampled on threads (decoding and remapping release the GIL), at most
@@ -196,7 +234,106 @@ def sample_face_colours(views: list[View], depth_maps: list[DepthMap], vertices:
             n = 0
             if result is not None:
                 entries, values = result
-                colour_flat[entries] = values
+                shared["s"].table[entries] = values
                 n = len(entries)
             bar.step("  colour samples %d/%d: %s, %d samples", v + 1, len(views), views[v].name, n)
-    return FaceColours(face=face, colour=colour, n_faces=len(faces))
+    return setup().colours(candidates)
+
+
+@dataclass
+class _Samples:
+    """The sample points of :func:`sample_face_colours` and their entries (a point read in one
+    photo), which the photos fill in.
+
+    Attributes:
+        points: (P, 3) scene frame; radius: (P,) scene units, each point's footprint.
+        photo: (N,) photo of each entry (-1: none); owner: (N,) its point, or None for the
+            face samples, whose entry s K + k is point s in candidate k.
+        ppu: (N,) photo pixels per scene unit of each entry.
+        table: (N + 1, 3) float32 colours of the entries (NaN: not read; the last: no photo).
+        face: (S,) face of each face sample; inverse: (F K,) the entry of every (face,
+            candidate) pair for the patch samples (the last row: no photo), else None.
+    """
+
+    points: np.ndarray
+    radius: np.ndarray
+    photo: np.ndarray
+    owner: np.ndarray | None
+    ppu: np.ndarray
+    table: np.ndarray
+    face: np.ndarray
+    inverse: np.ndarray | None
+    n_photos: int
+
+    def __post_init__(self):
+        self.entries_of = entries_of(self.photo, self.n_photos)
+
+    def colours(self, candidates: ViewCandidates) -> FaceColours:
+        F, K = candidates.view.shape
+        if self.inverse is None:
+            return FaceColours(face=self.face, colour=self.table[:-1].reshape(len(self.face), K, 3), n_faces=F)
+        colour = self.table[self.inverse].reshape(F, K, 3)
+        return FaceColours(face=self.face, colour=colour if len(self.face) == F else colour[self.face], n_faces=F,
+                           entries=(self.table, self.photo, self.inverse))
+
+
+def _face_samples(vertices: np.ndarray, faces: np.ndarray, areas: np.ndarray, candidates: ViewCandidates,
+                  n_photos: int, max_factor: int, *, spacing_px: float, blur_px: float, max_samples: int) -> _Samples:
+    """The sample points of every face (:func:`sample_points`) and their entries: point s in
+    each candidate photo k of its face (entry s K + k)."""
+    K = candidates.view.shape[1]
+    face, points, spacing = sample_points(vertices, faces, candidates, areas, spacing_px=spacing_px,
+                                          max_samples=max_samples)
+    cand = candidates.view[face]  # (S, K)
+    ppu = candidates.pixels_per_unit[face].astype(np.float64)
+    ppu_min = np.full(len(face), np.inf)  # the smallest over the candidates, column by column
+    for k in range(K):
+        np.minimum(ppu_min, np.where(cand[:, k] >= 0, ppu[:, k], np.inf), out=ppu_min)
+    radius = np.maximum(blur_px * max_factor / np.maximum(ppu_min, 1e-12), 0.5 * spacing)
+    return _Samples(points=points, radius=radius, photo=cand.ravel(), owner=None, ppu=ppu.ravel(),
+                    table=np.full((len(face) * K + 1, 3), np.nan, dtype=np.float32), face=face, inverse=None,
+                    n_photos=n_photos)
+
+
+def _patch_samples(vertices: np.ndarray, faces: np.ndarray, areas: np.ndarray, candidates: ViewCandidates,
+                   patch: np.ndarray, n_photos: int, max_factor: int, blur_px: float) -> _Samples:
+    """The sample of every patch: the centroid of its face nearest to the mean of its faces'
+    centroids (ties: the lower face index), read with a footprint of half the patch's size (the
+    square root of its area) and at least ``blur_px`` reduced pixels of its coarsest photo; its
+    entries are the distinct (patch, photo) pairs of its faces' candidates, each with the mean
+    pixels per unit of those faces."""
+    F, K = candidates.view.shape
+    n_patch = int(patch.max()) + 1 if F else 0
+    cols = [np.ascontiguousarray(vertices[:, d]) for d in range(3)]
+    centroid = np.stack([(cols[d][faces[:, 0]] + cols[d][faces[:, 1]] + cols[d][faces[:, 2]]) / 3.0
+                         for d in range(3)], axis=1)
+    count = np.bincount(patch, minlength=n_patch)
+    mean = np.stack([np.bincount(patch, weights=centroid[:, d], minlength=n_patch) for d in range(3)], axis=1)
+    mean /= np.maximum(count, 1)[:, None]
+    d2 = ((centroid - mean[patch]) ** 2).sum(axis=1)
+    nearest = np.full(n_patch, np.inf)
+    np.minimum.at(nearest, patch, d2)
+    tied = np.flatnonzero(d2 == nearest[patch])
+    rep = np.full(n_patch, F - 1, dtype=np.int64)
+    np.minimum.at(rep, patch[tied], tied)
+    points = centroid[rep]
+    # Entries: the distinct (patch, photo) of the faces' candidates; the spare key past the rest
+    # collects the pairs without a photo.
+    view = candidates.view
+    spare = n_patch * n_photos
+    key = np.where(view >= 0, patch[:, None] * n_photos + view, spare).ravel()
+    keys, inverse = group_keys(key, spare + 1)
+    n_keys = len(keys) - 1 if len(keys) and keys[-1] == spare else len(keys)
+    inverse = np.where(inverse < n_keys, inverse, n_keys)
+    owner, photo = keys[:n_keys] // n_photos, keys[:n_keys] % n_photos
+    has = view.ravel() >= 0
+    n = np.bincount(inverse, weights=has, minlength=n_keys + 1)[:n_keys]
+    ppu = np.bincount(inverse, weights=np.where(has, candidates.pixels_per_unit.ravel(), 0.0),
+                      minlength=n_keys + 1)[:n_keys] / np.maximum(n, 1)
+    ppu_min = np.full(n_patch, np.inf)
+    np.minimum.at(ppu_min, owner, ppu)
+    size = np.sqrt(np.maximum(np.bincount(patch, weights=areas, minlength=n_patch), 0.0))
+    radius = np.maximum(blur_px * max_factor / np.maximum(ppu_min, 1e-12), 0.5 * size)
+    return _Samples(points=points, radius=radius, photo=photo, owner=owner, ppu=ppu,
+                    table=np.full((n_keys + 1, 3), np.nan, dtype=np.float32),
+                    face=np.flatnonzero(view[:, 0] >= 0), inverse=inverse, n_photos=n_photos)

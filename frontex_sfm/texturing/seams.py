@@ -7,12 +7,14 @@ in order with the options of TextureOptions and collects their report entries.
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from ..config.options import TextureOptions
 from .consistency import drop_candidates, photo_outliers
 from .face_colours import sample_face_colours
-from .labelling import graphcut_labels, labelling_geometry, put_first
+from .labelling import COARSE_MIN_FACES, graphcut_labels, labelling_geometry, put_first
 from .levelling import estimate_levelling
 from .parallel import in_background
 from ..progress import StageTimer, log
@@ -29,21 +31,27 @@ def seam_steps(views, depth_maps, vertices, faces, areas, candidates, options: T
     if not need_colours:
         return candidates, None, report
     timer = StageTimer()  # sub-stages, logged (report.json stays byte-identical between runs)
-    geometry = None
+    geometry = patches = None
     if options.view_selection == "graphcut":
         # The labelling's mesh-only work (shared edges, patches) runs on a thread of its own
-        # while the photos are sampled and levelled (the same result on any thread).
-        geometry = in_background(labelling_geometry, vertices, faces, candidates.best, threads=options.threads)
+        # while the photos are decoded, sampled and levelled (the same result on any thread).
+        # Dense meshes are sampled by the labelling's patches (face_colours.py): the patches are
+        # made wherever the mesh is large enough for the patch pass.
+        by_patches = len(faces) >= COARSE_MIN_FACES
+        geometry = functools.cache(in_background(labelling_geometry, vertices, faces,
+                                                 None if by_patches else candidates.best, threads=options.threads))
+        if by_patches:
+            patches = lambda: geometry()[2]  # noqa: E731
     with timer.stage("colour samples"):
         colours = sample_face_colours(views, depth_maps, vertices, faces, areas, candidates,
-                                      depth_tolerance=options.depth_tolerance, threads=options.threads)
+                                      depth_tolerance=options.depth_tolerance, threads=options.threads,
+                                      patches=patches)
     with timer.stage("levelling"):
         if options.levelling != "off":
             correction = estimate_levelling(colours, candidates, len(views),
                                             n_knots=2 if options.levelling == "gain_offset" else 5,
                                             threads=options.threads)
-            levelled = correction.apply_candidates(colours.colour, candidates.view[colours.face],
-                                                   threads=options.threads)
+            levelled = colours.level(correction, candidates.view[colours.face], threads=options.threads)
             report["colour_correction"] = correction.summary([v.name for v in views])
             gain, offset = correction.gain_offset()
             log.info("levelling: gains %.3f-%.3f, offsets %.1f-%.1f levels over %d photos",
