@@ -39,27 +39,27 @@ class FaceColours:
         colour: (S, K, 3) float32 RGB in 0-255 of sample s in the photo ``candidates.view[face[s], k]``,
             NaN where that photo does not see the sample (or there is no k-th candidate).
         n_faces: number of faces F.
-        entries: for colours read by patches (sample_face_colours with ``patches``): the table
-            (N + 1, 3) float32 of the (patch, photo) entries' colours (the last row: NaN, no
-            photo), the photo (N,) of each entry and the entry (F K,) of every (face,
-            candidate) pair, of which ``colour`` is the gather; else None.
+        entries: for colours read by patches (sample_face_colours with ``patches``), a
+            :class:`PatchEntries`, of which ``colour`` is the gather; else None.
     """
 
     face: np.ndarray
     colour: np.ndarray
     n_faces: int
-    entries: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+    entries: "PatchEntries | None" = None
 
     def level(self, correction, view: np.ndarray, threads: int | None = 1) -> np.ndarray:
         """``correction.apply_candidates(self.colour, view, threads)`` (levelling.ColourCorrection)
         for the candidates ``view`` (S, K) the colours were read from: with ``entries``, each
-        (patch, photo) entry is levelled once and gathered (the same values)."""
+        (patch, photo) entry is levelled once (:meth:`PatchEntries.level`) and gathered (the
+        same values)."""
         if self.entries is None:
             return correction.apply_candidates(self.colour, view, threads=threads)
-        table, photo, inverse = self.entries
-        levelled = np.concatenate([correction.apply_candidates(table[:-1, None, :], photo[:, None],
-                                                               threads=threads)[:, 0], table[-1:]])
-        out = levelled[inverse].reshape(self.n_faces, -1, 3)
+        return self.gather(self.entries.level(correction, threads))
+
+    def gather(self, table: np.ndarray) -> np.ndarray:
+        """(S, K, 3) colours of the face samples from a table (N + 1, 3) of the patch entries."""
+        out = table[self.entries.inverse].reshape(self.n_faces, -1, 3)
         return out if len(self.face) == self.n_faces else out[self.face]
 
     def face_means(self, colour: np.ndarray | None = None, threads: int | None = 1) -> np.ndarray:
@@ -90,6 +90,28 @@ class FaceColours:
         return out
 
 
+@dataclass
+class PatchEntries:
+    """The (patch, photo) entries of colours read by patches, sorted by patch, then photo.
+
+    Attributes:
+        owner: (N,) patch of each entry; photo: (N,) its photo.
+        table: (N + 1, 3) float32 colour of each entry (NaN: not seen; the last row: NaN, no photo).
+        inverse: (F K,) the entry of every (face, candidate) pair (N: no photo), row-major.
+    """
+
+    owner: np.ndarray
+    photo: np.ndarray
+    table: np.ndarray
+    inverse: np.ndarray
+
+    def level(self, correction, threads: int | None = 1) -> np.ndarray:
+        """The table levelled by ``correction`` (levelling.ColourCorrection), each entry in its photo."""
+        t = self.table
+        return np.concatenate([correction.apply_candidates(t[:-1, None, :], self.photo[:, None],
+                                                           threads=threads)[:, 0], t[-1:]])
+
+
 def lattice_barycentrics(n: int) -> np.ndarray:
     """(n^2, 3) barycentric coordinates of the centroids of the n^2 sub-triangles of a face split
     n times along each edge (all strictly inside the face; n = 1 gives the centroid)."""
@@ -112,6 +134,21 @@ def reduction_factor(view: View, max_side: int) -> int:
 def read_reduced(view: View, factor: int) -> np.ndarray | None:
     """The photo at 1/factor of its size, (h, w, 3) uint8 RGB, or None if it cannot be read."""
     return photos.read_reduced(view, factor)
+
+
+DENSE_SHARE = 0.9  # colours by patches where at least this share of the seen faces is dense
+
+
+def dense_faces(areas: np.ndarray, candidates: ViewCandidates, spacing_px: float = 6.0) -> bool:
+    """Whether the faces are small in their photos, so that sample_points gives most of them their
+    centroid alone (a side under 2 ``spacing_px`` photo pixels in the best photo, for DENSE_SHARE
+    of the seen faces): there a patch's sample loses no detail that the face samples would read
+    (relief: median side 1.8 px, object 3.3 px); larger faces keep their face samples."""
+    seen = np.flatnonzero(candidates.view[:, 0] >= 0)
+    if len(seen) == 0:
+        return False
+    side_px = np.sqrt(np.maximum(areas[seen], 0.0)) * candidates.pixels_per_unit[seen, 0]
+    return bool(np.count_nonzero(side_px < 2 * spacing_px) >= DENSE_SHARE * len(seen))
 
 
 def sample_points(vertices: np.ndarray, faces: np.ndarray, candidates: ViewCandidates, areas: np.ndarray,
@@ -163,7 +200,8 @@ def sample_face_colours(views: list[View], depth_maps: list[DepthMap], vertices:
                         areas: np.ndarray, candidates: ViewCandidates, *, depth_tolerance: float = 0.01,
                         max_side: int = 1000, spacing_px: float = 6.0, blur_px: float = 1.5,
                         max_samples: int = 1_500_000, threads: int | None = 1,
-                        patches: Callable[[], np.ndarray | None] | None = None) -> FaceColours:
+                        patches: Callable[[], np.ndarray | None] | None = None,
+                        patch_max_side: int = 500) -> FaceColours:
     """Read the colour of every face's sample points in each of its candidate photos.
 
     Args:
@@ -184,11 +222,14 @@ def sample_face_colours(views: list[View], depth_maps: list[DepthMap], vertices:
             whose faces cover a few photo pixels each this reads a fraction of the entries
             (relief: 0.24 M instead of 1.6 M); a patch's average colour is what the levelling
             and the seam costs compare between photos.
+        patch_max_side: ``max_side`` of the patch samples, whose footprints of several photo
+            pixels need no full-size photo (the decode at 1/2 or 1/4 costs a fraction).
     """
     K = candidates.view.shape[1]
     # World footprint: blur_px reduced pixels of the coarsest candidate; the reduction factor is
     # per photo, so the footprint is set with the largest factor of the run.
-    factors = np.array([reduction_factor(v, max_side) for v in views])
+    face_factors = np.array([reduction_factor(v, max_side) for v in views], dtype=np.int64)
+    patch_factors = np.array([reduction_factor(v, patch_max_side) for v in views], dtype=np.int64)
     lock = threading.Lock()
     shared: dict = {}
 
@@ -197,11 +238,14 @@ def sample_face_colours(views: list[View], depth_maps: list[DepthMap], vertices:
             if not shared:
                 patch = None if patches is None else patches()
                 if patch is None:
-                    shared["s"] = _face_samples(vertices, faces, areas, candidates, len(views), int(factors.max()),
-                                                spacing_px=spacing_px, blur_px=blur_px, max_samples=max_samples)
+                    shared["s"] = _face_samples(vertices, faces, areas, candidates, len(views),
+                                                int(face_factors.max(initial=1)), spacing_px=spacing_px,
+                                                blur_px=blur_px, max_samples=max_samples)
+                    shared["factors"] = face_factors
                 else:
                     shared["s"] = _patch_samples(vertices, faces, areas, candidates, patch, len(views),
-                                                 int(factors.max()), blur_px)
+                                                 int(patch_factors.max(initial=1)), blur_px)
+                    shared["factors"] = patch_factors
         return shared["s"]
 
     def sample_photo(v: int):
@@ -210,13 +254,16 @@ def sample_face_colours(views: list[View], depth_maps: list[DepthMap], vertices:
             entries = s.entries_of(v)  # the photo's entries (few photos: on its thread)
             if len(entries) == 0:
                 return None
-            image = read_reduced(views[v], int(factors[v]))
+            image = read_reduced(views[v], int(face_factors[v]))
         else:  # the patches may still be on their way: decode first
-            image = read_reduced(views[v], int(factors[v]))
+            image = read_reduced(views[v], int(patch_factors[v]))
             s = setup()
             entries = s.entries_of(v)
             if len(entries) == 0:
                 return None
+            if shared["factors"][v] != patch_factors[v]:  # no patches after all: face samples
+                image = read_reduced(views[v], int(face_factors[v]))
+        factors = shared["factors"]
         if image is None:
             log.debug("face colours: %s cannot be read; skipped", views[v].name)
             return None
@@ -274,7 +321,8 @@ class _Samples:
             return FaceColours(face=self.face, colour=self.table[:-1].reshape(len(self.face), K, 3), n_faces=F)
         colour = self.table[self.inverse].reshape(F, K, 3)
         return FaceColours(face=self.face, colour=colour if len(self.face) == F else colour[self.face], n_faces=F,
-                           entries=(self.table, self.photo, self.inverse))
+                           entries=PatchEntries(owner=self.owner, photo=self.photo, table=self.table,
+                                                inverse=self.inverse))
 
 
 def _face_samples(vertices: np.ndarray, faces: np.ndarray, areas: np.ndarray, candidates: ViewCandidates,

@@ -318,6 +318,10 @@ BAND_RINGS = 3  # the face-level pass frees faces this many rings around the pat
 # a second cycle finds little (measured: relief 601 switches after 32,902, energy 1.6063e5
 # instead of 1.6001e5, 0.15 CPU s less; object 38 faces, 3.3075e4 instead of 3.3057e4).
 BAND_CYCLES = 1
+# The patch pass runs this many cycles (at most max_cycles): the band pass after it moves the
+# seams by single faces anyway, so a second patch cycle finds little (measured, relief: 334
+# patch switches after 35,832; face-level energy +0.14 %, 1.7173e5 -> 1.7196e5, 0.10 CPU s less).
+COARSE_CYCLES = 1
 # The patch pass runs only where the per-face best is speckled: at least this share of the edges
 # between seen faces has two different best photos. Where the best photos already form large
 # regions the patches' start loses to them (measured: 1M-face vase, 0.7 % of edges, patch start
@@ -351,14 +355,14 @@ def graphcut_labels(vertices: np.ndarray, faces: np.ndarray, candidates: ViewCan
                     seam_cost: float = 2.0, colour_scale: float = 10.0, face_colour: np.ndarray | None = None,
                     max_cycles: int = 2, pairs: np.ndarray | None = None,
                     edge_length: np.ndarray | None = None, coarse_min_faces: int = COARSE_MIN_FACES,
-                    patch: np.ndarray | None = None) -> np.ndarray:
+                    patch: np.ndarray | None = None, patch_entries: tuple | None = None) -> np.ndarray:
     """The photo of every face by alpha-expansion (module docstring).
 
     On meshes of ``coarse_min_faces`` faces or more, coarse to fine: the same energy is first
-    minimised over patches of about PATCH_FACES faces (superfaces.py), each face takes its
-    patch's photo where that photo sees it (else its best photo), and the face-level moves then
-    free only the faces within BAND_RINGS rings of a seam or of such a face, for BAND_CYCLES
-    cycles. The result's energy
+    minimised over patches of about PATCH_FACES faces (superfaces.py) for COARSE_CYCLES cycles,
+    each face takes its patch's photo where that photo sees it (else its best photo), and the
+    face-level moves then free only the faces within BAND_RINGS rings of a seam or of such a
+    face, for BAND_CYCLES cycles. The result's energy
     is never above the per-face best's (the better of the two starts is kept). Where the per-face
     best has seams on less than COARSE_MIN_SEAM_SHARE of the edges, the patch pass is left out
     and the face-level moves free the faces within BAND_RINGS rings of the best's seams.
@@ -374,6 +378,8 @@ def graphcut_labels(vertices: np.ndarray, faces: np.ndarray, candidates: ViewCan
         coarse_min_faces: meshes with fewer faces are cut at face level only.
         patch: (F,) the patches of superfaces.patch_faces (PATCH_FACES) if already computed
             (:func:`labelling_geometry`); used only where the patch pass runs.
+        patch_entries: the (patch, photo) entries of ``patch`` with their colours, from colours
+            read by those patches (superfaces.build_superfaces's ``entries``), or None.
 
     Returns:
         (F,) int32 photo index per face (-1 for faces no photo sees).
@@ -399,10 +405,10 @@ def graphcut_labels(vertices: np.ndarray, faces: np.ndarray, candidates: ViewCan
                   "faces free at face level, no patch pass", 100 * seam_share, int(free.sum()), len(faces))
     elif len(faces) >= coarse_min_faces:
         if patch is None:
-            patch = patch_faces(vertices, faces, pairs, PATCH_FACES)
-        coarse = build_superfaces(patch, candidates, face_colour, pairs, edge_px)
+            patch, patch_entries = patch_faces(vertices, faces, pairs, PATCH_FACES), None
+        coarse = build_superfaces(patch, candidates, face_colour, pairs, edge_px, patch_entries)
         c_energy = _Energy(coarse.candidates, coarse.pairs, coarse.edge_px, coarse.colour, seam_cost, colour_scale)
-        c_label = _expansions(c_energy, coarse.candidates.view[:, 0].astype(np.int32), max_cycles)
+        c_label = _expansions(c_energy, coarse.candidates.view[:, 0].astype(np.int32), min(max_cycles, COARSE_CYCLES))
         label = c_label[patch]
         unseen = energy.column(None, label) < 0
         label = np.where(unseen, best, label).astype(np.int32)

@@ -13,7 +13,7 @@ import numpy as np
 
 from ..config.options import TextureOptions
 from .consistency import drop_candidates, photo_outliers
-from .face_colours import sample_face_colours
+from .face_colours import dense_faces, sample_face_colours
 from .labelling import COARSE_MIN_FACES, graphcut_labels, labelling_geometry, put_first
 from .levelling import estimate_levelling
 from .parallel import in_background
@@ -26,7 +26,7 @@ def seam_steps(views, depth_maps, vertices, faces, areas, candidates, options: T
     and the report entries."""
     report: dict = {"view_selection": options.view_selection, "levelling": options.levelling,
                     "outlier_rejection": options.outlier_rejection, "seam_blending": options.seam_blending}
-    correction = None
+    correction = entry_colour = None
     need_colours = options.levelling != "off" or options.outlier_rejection or options.view_selection == "graphcut"
     if not need_colours:
         return candidates, None, report
@@ -35,11 +35,12 @@ def seam_steps(views, depth_maps, vertices, faces, areas, candidates, options: T
     if options.view_selection == "graphcut":
         # The labelling's mesh-only work (shared edges, patches) runs on a thread of its own
         # while the photos are decoded, sampled and levelled (the same result on any thread).
-        # Dense meshes are sampled by the labelling's patches (face_colours.py): the patches are
-        # made wherever the mesh is large enough for the patch pass.
-        by_patches = len(faces) >= COARSE_MIN_FACES
+        # Dense meshes of small faces are sampled by the labelling's patches (face_colours.py):
+        # the patches are then made wherever the mesh is large enough for the patch pass.
+        by_patches = len(faces) >= COARSE_MIN_FACES and dense_faces(areas, candidates)
         geometry = functools.cache(in_background(labelling_geometry, vertices, faces,
-                                                 None if by_patches else candidates.best, threads=options.threads))
+                                                 None if by_patches else candidates.best, COARSE_MIN_FACES,
+                                                 threads=options.threads))
         if by_patches:
             patches = lambda: geometry()[2]  # noqa: E731
     with timer.stage("colour samples"):
@@ -51,19 +52,26 @@ def seam_steps(views, depth_maps, vertices, faces, areas, candidates, options: T
             correction = estimate_levelling(colours, candidates, len(views),
                                             n_knots=2 if options.levelling == "gain_offset" else 5,
                                             threads=options.threads)
-            levelled = colours.level(correction, candidates.view[colours.face], threads=options.threads)
+            if colours.entries is not None:  # each patch entry levelled once
+                entry_colour = colours.entries.level(correction, threads=options.threads)
+                levelled = colours.gather(entry_colour)
+            else:
+                levelled = colours.level(correction, candidates.view[colours.face], threads=options.threads)
             report["colour_correction"] = correction.summary([v.name for v in views])
             gain, offset = correction.gain_offset()
             log.info("levelling: gains %.3f-%.3f, offsets %.1f-%.1f levels over %d photos",
                      gain.min(), gain.max(), offset.min(), offset.max(), len(views))
         else:
             levelled = colours.colour
+            if colours.entries is not None:
+                entry_colour = colours.entries.table
     best_before = candidates.best.copy()
     with timer.stage("outliers"):
         if options.outlier_rejection:
             rejected = photo_outliers(colours, levelled, candidates, threshold=options.outlier_threshold,
                                       min_fraction=options.outlier_min_fraction)
             if rejected.any():
+                entry_colour = None  # the faces' candidates change: the patch entries no longer apply
                 # The samples follow their candidates to their new columns.
                 candidates, order = drop_candidates(candidates, rejected)
                 levelled = np.take_along_axis(np.where(rejected[colours.face][:, :, None], np.nan, levelled),
@@ -76,9 +84,13 @@ def seam_steps(views, depth_maps, vertices, faces, areas, candidates, options: T
         if options.view_selection == "graphcut":
             face_colour = colours.face_means(levelled, threads=options.threads)
             pairs, edge_length, patch = geometry()
+            # The patch problem's entries and colours from the samples' (the same values as from
+            # the faces', without passes over every face's candidates).
+            entries = None if entry_colour is None else (colours.entries.owner, colours.entries.photo,
+                                                         colours.entries.inverse, entry_colour)
             label = graphcut_labels(vertices, faces, candidates, seam_cost=options.seam_cost,
                                     colour_scale=options.seam_colour_scale, face_colour=face_colour,
-                                    pairs=pairs, edge_length=edge_length, patch=patch)
+                                    pairs=pairs, edge_length=edge_length, patch=patch, patch_entries=entries)
             report["faces_changed_photo"] = int((label != candidates.best).sum())
             candidates = put_first(candidates, label)
     report["faces_changed_photo_total"] = int((candidates.best != best_before).sum())

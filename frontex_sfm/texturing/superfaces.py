@@ -101,21 +101,32 @@ def rank_photos(owner: np.ndarray, photo: np.ndarray, score: np.ndarray, n_patch
 
 
 def build_superfaces(patch: np.ndarray, candidates: ViewCandidates, face_colour: np.ndarray | None,
-                     pairs: np.ndarray, edge_px: np.ndarray) -> SuperFaces:
-    """The labelling problem over the patches ``patch`` (F,) of faces (module docstring)."""
+                     pairs: np.ndarray, edge_px: np.ndarray, entries: tuple | None = None) -> SuperFaces:
+    """The labelling problem over the patches ``patch`` (F,) of faces (module docstring).
+
+    ``entries``: the distinct (patch, photo) pairs of the faces' candidates if the caller has
+    them, ``(owner (N,), photo (N,), inverse (F K,), colour (N + 1, 3))`` sorted by patch, then
+    photo, ``inverse`` the pair of every (face, candidate) (N: no photo) and ``colour`` the
+    colour every face of the pair shows in ``face_colour`` (colours read by patches,
+    face_colours.PatchEntries): the same problem without grouping and averaging every face's
+    entries (the mean of equal colours is that colour)."""
     n_patch = int(patch.max()) + 1 if len(patch) else 0
     view = candidates.view
     F, K = view.shape
     n_photos = int(view.max()) + 1 if (view >= 0).any() else 1
-    # One key per (face, candidate) entry, in the row-major order of the (F, K) arrays (flat, no
-    # gathers); entries without a photo go to one spare key past the rest, which is dropped.
-    spare = n_patch * n_photos
-    key = np.where(view >= 0, patch[:, None] * n_photos + view, spare).ravel()
-    keys, inverse = group_keys(key, spare + 1)
-    n_keys = len(keys) - 1 if len(keys) and keys[-1] == spare else len(keys)
-    keys = keys[:n_keys]
+    if entries is not None:
+        owner, photo, inverse, entry_colour = entries
+        n_keys = len(owner)
+    else:
+        # One key per (face, candidate) entry, in the row-major order of the (F, K) arrays (flat,
+        # no gathers); entries without a photo go to one spare key past the rest, which is dropped.
+        spare = n_patch * n_photos
+        key = np.where(view >= 0, patch[:, None] * n_photos + view, spare).ravel()
+        keys, inverse = group_keys(key, spare + 1)
+        n_keys = len(keys) - 1 if len(keys) and keys[-1] == spare else len(keys)
+        keys = keys[:n_keys]
+        owner, photo = keys // n_photos, keys % n_photos
     score = np.bincount(inverse, weights=candidates.score.ravel(), minlength=n_keys)[:n_keys]
-    owner, photo = keys // n_photos, keys % n_photos
     o, r, sel = rank_photos(owner, photo, score, n_patch, n_photos, K)
     p_view = np.full((n_patch, K), -1, dtype=np.int32)
     p_score = np.zeros((n_patch, K), dtype=np.float32)
@@ -123,7 +134,11 @@ def build_superfaces(patch: np.ndarray, candidates: ViewCandidates, face_colour:
     p_score[o, r] = score[sel]
     p_view[p_score <= 0] = -1
     colour = None
-    if face_colour is not None:
+    if face_colour is not None and entries is not None:
+        colour = np.full((n_patch, K, 3), np.nan, dtype=np.float32)
+        colour[o, r] = entry_colour[sel]
+        colour[p_view < 0] = np.nan
+    elif face_colour is not None:
         c = face_colour.reshape(-1, 3)  # entry f K + k, as key
         known = np.isfinite(c[:, 0])
         n = np.bincount(inverse, weights=known, minlength=n_keys)[:n_keys]
