@@ -11,7 +11,7 @@ import pytest
 from frontex_sfm.pipeline import load_scene, texture
 from frontex_sfm.synthetic import render_photo, write_colmap_workspace
 from frontex_sfm.texturing import seams
-from frontex_sfm.texturing.face_colours import FaceColours, lattice_barycentrics, sample_face_colours
+from frontex_sfm.texturing.face_colours import FaceColours, PatchEntries, lattice_barycentrics, sample_face_colours
 from frontex_sfm.texturing.labelling import shared_edges
 from frontex_sfm.texturing.levelling import ColourCorrection
 from frontex_sfm.texturing.superfaces import patch_faces
@@ -106,7 +106,7 @@ def test_levelling_patch_entries_is_levelling_every_face():
     correction.values = correction.values + rng.normal(0, 8, correction.values.shape)
     face = np.flatnonzero(view[:, 0] >= 0)
     colours = FaceColours(face=face, colour=table[inverse].reshape(F, K, 3)[face], n_faces=F,
-                          entries=(table, photo, inverse))
+                          entries=PatchEntries(owner=np.arange(n_entries), photo=photo, table=table, inverse=inverse))
     want = correction.apply_candidates(colours.colour, view[face])
     got = colours.level(correction, view[face], threads=2)
     assert got.dtype == want.dtype and got.tobytes() == want.tobytes()

@@ -24,31 +24,51 @@ from __future__ import annotations
 import numpy as np
 
 from .face_colours import FaceColours
+from .parallel import thread_map
 from .view_selection import ViewCandidates
 
 
+CHUNK = 1 << 16  # samples per work item of the outlier test (fixed: the same items on any thread count)
+
+
 def photo_outliers(colours: FaceColours, levelled: np.ndarray, candidates: ViewCandidates, *,
-                   threshold: float = 40.0, min_fraction: float = 0.3, min_photos: int = 3) -> np.ndarray:
+                   threshold: float = 40.0, min_fraction: float = 0.3, min_photos: int = 3,
+                   threads: int | None = 1) -> np.ndarray:
     """(F, K) bool: candidate k of face f is a photometric outlier (module docstring).
 
     Args:
         colours: the face samples (for their faces).
         levelled: (S, K, 3) the samples' colours after levelling (NaN: not seen).
         candidates: the candidates the samples were read from.
+        threads: chunks of CHUNK samples tested at once (None: all cores); each sample's test
+            is its own, so the result does not depend on it.
     """
     n_faces, K = candidates.view.shape
-    valid = np.isfinite(levelled[:, :, 0]) & (candidates.view[colours.face] >= 0)
-    tested = valid.sum(axis=1) >= min_photos
+    view = candidates.view
+
+    def test(start: int):
+        """The tested samples among [start, start + CHUNK) and whether each photo is off there."""
+        lev = levelled[start:start + CHUNK]
+        valid = np.isfinite(lev[:, :, 0]) & (view[colours.face[start:start + CHUNK]] >= 0)
+        tested = valid.sum(axis=1) >= min_photos
+        every = bool(tested.all())  # (dense meshes: no copies of all samples)
+        c = lev if every else lev[tested]
+        v = valid if every else valid[tested]
+        if len(c) == 0:
+            return np.flatnonzero(tested) + start, np.zeros((0, K), dtype=bool), v
+        median = _median_of_valid(c, v)  # (T, 3)
+        dev = np.abs(c - median[:, None, :])
+        off = (np.maximum(np.maximum(dev[:, :, 0], dev[:, :, 1]), dev[:, :, 2]) > threshold) & v  # (T, K)
+        return np.flatnonzero(tested) + start, off, v
+
+    parts = list(thread_map(test, range(0, len(levelled), CHUNK), threads))
     out = np.zeros((n_faces, K), dtype=bool)
-    if not tested.any():
+    if not parts or not any(len(p[0]) for p in parts):
         return out
-    every = bool(tested.all())  # (dense meshes: no copies of all samples)
-    c = levelled if every else levelled[tested]
-    v = valid if every else valid[tested]
-    median = _median_of_valid(c, v)  # (T, 3)
-    dev = np.abs(c - median[:, None, :])
-    off = (np.maximum(np.maximum(dev[:, :, 0], dev[:, :, 1]), dev[:, :, 2]) > threshold) & v  # (T, K)
-    face = colours.face if every else colours.face[tested]
+    rows = np.concatenate([p[0] for p in parts])
+    off = np.concatenate([p[1] for p in parts])
+    v = np.concatenate([p[2] for p in parts])
+    face = colours.face[rows]
     if 0 < min_fraction <= 1 and bool((face[1:] > face[:-1]).all()):
         # One tested sample per face: off at its only sample is off at all of them (off implies
         # tested), the counts below without their passes.

@@ -26,10 +26,13 @@ from __future__ import annotations
 
 import maxflow
 import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
 
 from .adjacency import face_adjacency_edges
 from .grouping import sorted_entries, unique_sorted
-from .superfaces import build_superfaces, patch_faces
+from .parallel import in_background, thread_map
+from .superfaces import build_superfaces, cell_keys, patch_faces
 from ..progress import log
 from .view_selection import ViewCandidates
 
@@ -338,16 +341,22 @@ def _seam_share(best: np.ndarray, pairs: np.ndarray) -> float:
 
 
 def labelling_geometry(vertices: np.ndarray, faces: np.ndarray, best: np.ndarray | None = None,
-                       coarse_min_faces: int = COARSE_MIN_FACES) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+                       coarse_min_faces: int = COARSE_MIN_FACES,
+                       threads: int | None = 1) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     """What :func:`graphcut_labels` needs of the mesh alone, so a caller can compute it ahead
     (on a thread, while the colour samples are read): the shared edges (:func:`shared_edges`)
     and, where the labelling will run the patch pass for the per-face best photos ``best`` (F,)
     (None: wherever the mesh is large enough), the patches (superfaces.patch_faces), else None.
-    graphcut_labels decides again from its own candidates and computes the patches if missing."""
+    graphcut_labels decides again from its own candidates and computes the patches if missing.
+    ``threads`` > 1 (None: all cores): with ``best`` None, the patches' cells are found on a
+    thread of their own while the shared edges are (the same result)."""
+    key = None
+    if best is None and len(faces) >= coarse_min_faces:
+        key = in_background(cell_keys, vertices, faces, PATCH_FACES, threads=threads)
     pairs, length = shared_edges(vertices, faces)
     patch = None
     if len(faces) >= coarse_min_faces and (best is None or _seam_share(best, pairs) >= COARSE_MIN_SEAM_SHARE):
-        patch = patch_faces(vertices, faces, pairs, PATCH_FACES)
+        patch = patch_faces(vertices, faces, pairs, PATCH_FACES, key=None if key is None else key())
     return pairs, length, patch
 
 
@@ -355,7 +364,8 @@ def graphcut_labels(vertices: np.ndarray, faces: np.ndarray, candidates: ViewCan
                     seam_cost: float = 2.0, colour_scale: float = 10.0, face_colour: np.ndarray | None = None,
                     max_cycles: int = 2, pairs: np.ndarray | None = None,
                     edge_length: np.ndarray | None = None, coarse_min_faces: int = COARSE_MIN_FACES,
-                    patch: np.ndarray | None = None, patch_entries: tuple | None = None) -> np.ndarray:
+                    patch: np.ndarray | None = None, patch_entries: tuple | None = None,
+                    threads: int | None = 1) -> np.ndarray:
     """The photo of every face by alpha-expansion (module docstring).
 
     On meshes of ``coarse_min_faces`` faces or more, coarse to fine: the same energy is first
@@ -380,6 +390,7 @@ def graphcut_labels(vertices: np.ndarray, faces: np.ndarray, candidates: ViewCan
             (:func:`labelling_geometry`); used only where the patch pass runs.
         patch_entries: the (patch, photo) entries of ``patch`` with their colours, from colours
             read by those patches (superfaces.build_superfaces's ``entries``), or None.
+        threads: the band pass's parts at once (None: all cores); the result does not depend on it.
 
     Returns:
         (F,) int32 photo index per face (-1 for faces no photo sees).
@@ -431,7 +442,7 @@ def graphcut_labels(vertices: np.ndarray, faces: np.ndarray, candidates: ViewCan
         label = _expansions(energy, label, max_cycles)
     else:
         label = _band_expansions(candidates, pairs, edge_px, face_colour, seam_cost, colour_scale, label, free,
-                                 band_cycles)
+                                 band_cycles, threads)
     e = energy.total(label)
     log.info("graph-cut labelling: energy %.4g -> %.4g (per-face best), %d faces changed photo",
              e0, e, int((label != candidates.view[:, 0]).sum()))
@@ -440,10 +451,57 @@ def graphcut_labels(vertices: np.ndarray, faces: np.ndarray, candidates: ViewCan
 
 def _band_expansions(candidates: ViewCandidates, pairs: np.ndarray, edge_px: np.ndarray,
                      face_colour: np.ndarray | None, seam_cost: float, colour_scale: float, label: np.ndarray,
-                     free: np.ndarray, max_cycles: int) -> np.ndarray:
+                     free: np.ndarray, max_cycles: int, threads: int | None = 1) -> np.ndarray:
     """Expansion moves in which only the ``free`` faces may switch, solved on the sub-problem of
     the free faces, their fixed neighbours and the edges at free faces (edges between two fixed
-    faces cost the same in every move), so a move costs in proportion to the band, not the mesh."""
+    faces cost the same in every move), so a move costs in proportion to the band, not the mesh.
+
+    Free faces that no chain of free faces joins do not interact (a move's graph falls apart
+    into their pieces), so the band is cut into BAND_PARTS parts of whole connected pieces,
+    solved on ``threads`` threads (None: all cores); the parts are the same on any count."""
+    parts = _band_parts(pairs, free, BAND_PARTS)
+    out = label.copy()
+    for faces, labels in thread_map(lambda part: _band_part(candidates, pairs, edge_px, face_colour, seam_cost,
+                                                            colour_scale, label, part, max_cycles),
+                                    parts, threads):
+        out[faces] = labels
+    return out
+
+
+BAND_PARTS = 2  # the band pass's independent parts (whole connected pieces of free faces)
+
+
+def _band_parts(pairs: np.ndarray, free: np.ndarray, n: int) -> list[np.ndarray]:
+    """``free`` (F,) split into at most ``n`` masks of whole connected pieces (through edges
+    between two free faces), in order of their first face, of about equal face counts."""
+    idx = np.flatnonzero(free)
+    if n <= 1 or len(idx) < 2:
+        return [free]
+    index = np.full(len(free), -1, dtype=np.int64)
+    index[idx] = np.arange(len(idx))
+    both = free[pairs[:, 0]] & free[pairs[:, 1]]
+    a, b = index[pairs[both, 0]], index[pairs[both, 1]]
+    graph = sp.coo_matrix((np.ones(len(a)), (a, b)), shape=(len(idx), len(idx))).tocsr()
+    n_pieces, piece = connected_components(graph, directed=False)  # numbered by first face
+    if n_pieces < 2:
+        return [free]
+    size = np.bincount(piece, minlength=n_pieces)
+    part_of_piece = np.minimum((np.cumsum(size) - size) * n // len(idx), n - 1)
+    part = part_of_piece[piece]
+    out = []
+    for p in range(n):
+        mask = np.zeros(len(free), dtype=bool)
+        mask[idx[part == p]] = True
+        if mask.any():
+            out.append(mask)
+    return out
+
+
+def _band_part(candidates: ViewCandidates, pairs: np.ndarray, edge_px: np.ndarray, face_colour: np.ndarray | None,
+               seam_cost: float, colour_scale: float, label: np.ndarray, free: np.ndarray,
+               max_cycles: int) -> tuple[np.ndarray, np.ndarray]:
+    """The moves of :func:`_band_expansions` on the free faces ``free``: the faces of the
+    sub-problem and their new labels."""
     at_free = free[pairs[:, 0]] | free[pairs[:, 1]]
     sub_pairs = pairs[at_free]
     keep = free.copy()
@@ -455,9 +513,7 @@ def _band_expansions(candidates: ViewCandidates, pairs: np.ndarray, edge_px: np.
                          pixels_per_unit=candidates.pixels_per_unit[faces])
     energy = _Energy(sub, index[sub_pairs], edge_px[at_free], None if face_colour is None else face_colour[faces],
                      seam_cost, colour_scale)
-    out = label.copy()
-    out[faces] = _expansions(energy, label[faces], max_cycles, free[faces])
-    return out
+    return faces, _expansions(energy, label[faces], max_cycles, free[faces])
 
 
 def _expansions(energy: _Energy, label: np.ndarray, max_cycles: int, free: np.ndarray | None = None) -> np.ndarray:

@@ -40,7 +40,7 @@ def seam_steps(views, depth_maps, vertices, faces, areas, candidates, options: T
         by_patches = len(faces) >= COARSE_MIN_FACES and dense_faces(areas, candidates)
         geometry = functools.cache(in_background(labelling_geometry, vertices, faces,
                                                  None if by_patches else candidates.best, COARSE_MIN_FACES,
-                                                 threads=options.threads))
+                                                 options.threads, threads=options.threads))
         if by_patches:
             patches = lambda: geometry()[2]  # noqa: E731
     with timer.stage("colour samples"):
@@ -69,7 +69,7 @@ def seam_steps(views, depth_maps, vertices, faces, areas, candidates, options: T
     with timer.stage("outliers"):
         if options.outlier_rejection:
             rejected = photo_outliers(colours, levelled, candidates, threshold=options.outlier_threshold,
-                                      min_fraction=options.outlier_min_fraction)
+                                      min_fraction=options.outlier_min_fraction, threads=options.threads)
             if rejected.any():
                 entry_colour = None  # the faces' candidates change: the patch entries no longer apply
                 # The samples follow their candidates to their new columns.
@@ -90,7 +90,8 @@ def seam_steps(views, depth_maps, vertices, faces, areas, candidates, options: T
                                                          colours.entries.inverse, entry_colour)
             label = graphcut_labels(vertices, faces, candidates, seam_cost=options.seam_cost,
                                     colour_scale=options.seam_colour_scale, face_colour=face_colour,
-                                    pairs=pairs, edge_length=edge_length, patch=patch, patch_entries=entries)
+                                    pairs=pairs, edge_length=edge_length, patch=patch, patch_entries=entries,
+                                    threads=options.threads)
             report["faces_changed_photo"] = int((label != candidates.best).sum())
             candidates = put_first(candidates, label)
     report["faces_changed_photo_total"] = int((candidates.best != best_before).sum())

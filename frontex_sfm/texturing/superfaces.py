@@ -46,9 +46,23 @@ class SuperFaces:
     edge_px: np.ndarray
 
 
-def patch_faces(vertices: np.ndarray, faces: np.ndarray, pairs: np.ndarray, target: int = 16) -> np.ndarray:
+def patch_faces(vertices: np.ndarray, faces: np.ndarray, pairs: np.ndarray, target: int = 16,
+                key: np.ndarray | None = None) -> np.ndarray:
     """(F,) int64 patch index of every face (module docstring), patches numbered in order of
-    their first face (deterministic)."""
+    their first face (deterministic). ``key``: :func:`cell_keys` of the same faces and target,
+    if already computed (it needs no ``pairs``, so a caller can make it while they are found)."""
+    if key is None:
+        key = cell_keys(vertices, faces, target)
+    inside = key[pairs[:, 0]] == key[pairs[:, 1]]
+    a, b = pairs[inside, 0], pairs[inside, 1]
+    graph = sp.coo_matrix((np.ones(len(a)), (a, b)), shape=(len(faces), len(faces))).tocsr()
+    _, patch = connected_components(graph, directed=False)
+    return patch.astype(np.int64)
+
+
+def cell_keys(vertices: np.ndarray, faces: np.ndarray, target: int = 16) -> np.ndarray:
+    """(F,) int64 key of every face's grid cell and normal direction (module docstring): faces
+    of one patch share it."""
     # Corner coordinates as 1-D columns (gathers of contiguous columns, not of (F, 3, 3) rows);
     # the same sums and products as the mean of the corners and np.cross.
     p = [[np.ascontiguousarray(vertices[:, d])[faces[:, k]] for d in range(3)] for k in range(3)]
@@ -63,12 +77,7 @@ def patch_faces(vertices: np.ndarray, faces: np.ndarray, pairs: np.ndarray, targ
     axis = np.argmax(np.abs(cross), axis=1)
     direction = 2 * axis + (cross[np.arange(len(faces)), axis] < 0)
     dims = cell.max(axis=0) + 1
-    key = ((cell[:, 0] * dims[1] + cell[:, 1]) * dims[2] + cell[:, 2]) * 6 + direction
-    inside = key[pairs[:, 0]] == key[pairs[:, 1]]
-    a, b = pairs[inside, 0], pairs[inside, 1]
-    graph = sp.coo_matrix((np.ones(len(a)), (a, b)), shape=(len(faces), len(faces))).tocsr()
-    _, patch = connected_components(graph, directed=False)
-    return patch.astype(np.int64)
+    return ((cell[:, 0] * dims[1] + cell[:, 1]) * dims[2] + cell[:, 2]) * 6 + direction
 
 
 def rank_photos(owner: np.ndarray, photo: np.ndarray, score: np.ndarray, n_patch: int, n_photos: int, K: int,
