@@ -9,6 +9,11 @@ libjpeg, so this pass costs a fraction of baking). All candidate photos read a s
 same footprint in scene units, so the blur is the same in every photo and colour differences
 between photos are photometric, not differences of detail. Photos are streamed: one photo in
 memory at a time; the result is (S, K, 3) float32 for S samples and K candidates.
+
+Dense meshes (faces of a few photo pixels, which get their centroid alone) are read by patches
+of faces instead (``patches``, superfaces.patch_faces): one sample per patch in every photo
+that is a candidate of one of its faces, each face taking its patch's colours; a fraction of
+the reads, and what the levelling and the seam costs compare is a patch's average colour.
 """
 
 from __future__ import annotations
