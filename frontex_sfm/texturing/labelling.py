@@ -24,6 +24,8 @@ non-zero V) of the optimum.
 
 from __future__ import annotations
 
+import functools
+
 import maxflow
 import numpy as np
 import scipy.sparse as sp
@@ -401,7 +403,7 @@ def graphcut_labels(vertices: np.ndarray, faces: np.ndarray, candidates: ViewCan
     edge_px = edge_length * 0.5 * (ppu[pairs[:, 0]] + ppu[pairs[:, 1]])
     energy = _Energy(candidates, pairs, edge_px, face_colour, seam_cost, colour_scale)
     best = candidates.view[:, 0].astype(np.int32).copy()
-    e0 = energy.total(best)
+    e0 = functools.cache(in_background(energy.total, best, threads=threads))  # (read-only: beside the patch pass)
     label, free, band_cycles = best, None, max_cycles
     seam_share = _seam_share(best, pairs)
     if len(faces) >= coarse_min_faces and seam_share < COARSE_MIN_SEAM_SHARE:
@@ -424,8 +426,8 @@ def graphcut_labels(vertices: np.ndarray, faces: np.ndarray, candidates: ViewCan
         unseen = energy.column(None, label) < 0
         label = np.where(unseen, best, label).astype(np.int32)
         e_start = energy.total(label)
-        log.debug("graph cut: start from the patches' photos %.4g, per-face best %.4g", e_start, e0)
-        if e_start > e0:
+        log.debug("graph cut: start from the patches' photos %.4g, per-face best %.4g", e_start, e0())
+        if e_start > e0():
             label = best
         else:  # the face-level pass refines the patches' labelling
             band_cycles = min(max_cycles, BAND_CYCLES)
@@ -445,7 +447,7 @@ def graphcut_labels(vertices: np.ndarray, faces: np.ndarray, candidates: ViewCan
                                  band_cycles, threads)
     e = energy.total(label)
     log.info("graph-cut labelling: energy %.4g -> %.4g (per-face best), %d faces changed photo",
-             e0, e, int((label != candidates.view[:, 0]).sum()))
+             e0(), e, int((label != candidates.view[:, 0]).sum()))
     return label
 
 
