@@ -206,7 +206,7 @@ def sample_face_colours(views: list[View], depth_maps: list[DepthMap], vertices:
                         max_side: int = 1000, spacing_px: float = 6.0, blur_px: float = 1.5,
                         max_samples: int = 1_500_000, threads: int | None = 1,
                         patches: Callable[[], np.ndarray | None] | None = None,
-                        patch_max_side: int = 500) -> FaceColours:
+                        patch_max_side: int = 1000) -> FaceColours:
     """Read the colour of every face's sample points in each of its candidate photos.
 
     Args:
@@ -227,8 +227,10 @@ def sample_face_colours(views: list[View], depth_maps: list[DepthMap], vertices:
             whose faces cover a few photo pixels each this reads a fraction of the entries
             (relief: 0.24 M instead of 1.6 M); a patch's average colour is what the levelling
             and the seam costs compare between photos.
-        patch_max_side: ``max_side`` of the patch samples, whose footprints of several photo
-            pixels need no full-size photo (the decode at 1/2 or 1/4 costs a fraction).
+        patch_max_side: ``max_side`` of the patch samples. Their footprints of several photo
+            pixels would do with 500 (relief and object then decode at 1/2: seams 0.15 CPU s
+            less on object, PSNR the same), but the full-size decodes that the seam steps make
+            are kept for baking (photos.py), which would then decode them again.
     """
     K = candidates.view.shape[1]
     # World footprint: blur_px reduced pixels of the coarsest candidate; the reduction factor is
