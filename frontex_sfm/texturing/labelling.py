@@ -24,12 +24,17 @@ non-zero V) of the optimum.
 
 from __future__ import annotations
 
+import functools
+
 import maxflow
 import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
 
 from .adjacency import face_adjacency_edges
 from .grouping import sorted_entries, unique_sorted
-from .superfaces import build_superfaces, patch_faces
+from .parallel import in_background, thread_map
+from .superfaces import build_superfaces, cell_keys, patch_faces
 from ..progress import log
 from .view_selection import ViewCandidates
 
@@ -318,6 +323,10 @@ BAND_RINGS = 3  # the face-level pass frees faces this many rings around the pat
 # a second cycle finds little (measured: relief 601 switches after 32,902, energy 1.6063e5
 # instead of 1.6001e5, 0.15 CPU s less; object 38 faces, 3.3075e4 instead of 3.3057e4).
 BAND_CYCLES = 1
+# The patch pass runs this many cycles (at most max_cycles): the band pass after it moves the
+# seams by single faces anyway, so a second patch cycle finds little (measured, relief: 334
+# patch switches after 35,832; face-level energy +0.14 %, 1.7173e5 -> 1.7196e5, 0.10 CPU s less).
+COARSE_CYCLES = 1
 # The patch pass runs only where the per-face best is speckled: at least this share of the edges
 # between seen faces has two different best photos. Where the best photos already form large
 # regions the patches' start loses to them (measured: 1M-face vase, 0.7 % of edges, patch start
@@ -334,16 +343,22 @@ def _seam_share(best: np.ndarray, pairs: np.ndarray) -> float:
 
 
 def labelling_geometry(vertices: np.ndarray, faces: np.ndarray, best: np.ndarray | None = None,
-                       coarse_min_faces: int = COARSE_MIN_FACES) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+                       coarse_min_faces: int = COARSE_MIN_FACES,
+                       threads: int | None = 1) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     """What :func:`graphcut_labels` needs of the mesh alone, so a caller can compute it ahead
     (on a thread, while the colour samples are read): the shared edges (:func:`shared_edges`)
     and, where the labelling will run the patch pass for the per-face best photos ``best`` (F,)
     (None: wherever the mesh is large enough), the patches (superfaces.patch_faces), else None.
-    graphcut_labels decides again from its own candidates and computes the patches if missing."""
+    graphcut_labels decides again from its own candidates and computes the patches if missing.
+    ``threads`` > 1 (None: all cores): with ``best`` None, the patches' cells are found on a
+    thread of their own while the shared edges are (the same result)."""
+    key = None
+    if best is None and len(faces) >= coarse_min_faces:
+        key = in_background(cell_keys, vertices, faces, PATCH_FACES, threads=threads)
     pairs, length = shared_edges(vertices, faces)
     patch = None
     if len(faces) >= coarse_min_faces and (best is None or _seam_share(best, pairs) >= COARSE_MIN_SEAM_SHARE):
-        patch = patch_faces(vertices, faces, pairs, PATCH_FACES)
+        patch = patch_faces(vertices, faces, pairs, PATCH_FACES, key=None if key is None else key())
     return pairs, length, patch
 
 
@@ -351,14 +366,15 @@ def graphcut_labels(vertices: np.ndarray, faces: np.ndarray, candidates: ViewCan
                     seam_cost: float = 2.0, colour_scale: float = 10.0, face_colour: np.ndarray | None = None,
                     max_cycles: int = 2, pairs: np.ndarray | None = None,
                     edge_length: np.ndarray | None = None, coarse_min_faces: int = COARSE_MIN_FACES,
-                    patch: np.ndarray | None = None) -> np.ndarray:
+                    patch: np.ndarray | None = None, patch_entries: tuple | None = None,
+                    threads: int | None = 1) -> np.ndarray:
     """The photo of every face by alpha-expansion (module docstring).
 
     On meshes of ``coarse_min_faces`` faces or more, coarse to fine: the same energy is first
-    minimised over patches of about PATCH_FACES faces (superfaces.py), each face takes its
-    patch's photo where that photo sees it (else its best photo), and the face-level moves then
-    free only the faces within BAND_RINGS rings of a seam or of such a face, for BAND_CYCLES
-    cycles. The result's energy
+    minimised over patches of about PATCH_FACES faces (superfaces.py) for COARSE_CYCLES cycles,
+    each face takes its patch's photo where that photo sees it (else its best photo), and the
+    face-level moves then free only the faces within BAND_RINGS rings of a seam or of such a
+    face, for BAND_CYCLES cycles. The result's energy
     is never above the per-face best's (the better of the two starts is kept). Where the per-face
     best has seams on less than COARSE_MIN_SEAM_SHARE of the edges, the patch pass is left out
     and the face-level moves free the faces within BAND_RINGS rings of the best's seams.
@@ -374,6 +390,9 @@ def graphcut_labels(vertices: np.ndarray, faces: np.ndarray, candidates: ViewCan
         coarse_min_faces: meshes with fewer faces are cut at face level only.
         patch: (F,) the patches of superfaces.patch_faces (PATCH_FACES) if already computed
             (:func:`labelling_geometry`); used only where the patch pass runs.
+        patch_entries: the (patch, photo) entries of ``patch`` with their colours, from colours
+            read by those patches (superfaces.build_superfaces's ``entries``), or None.
+        threads: the band pass's parts at once (None: all cores); the result does not depend on it.
 
     Returns:
         (F,) int32 photo index per face (-1 for faces no photo sees).
@@ -384,7 +403,7 @@ def graphcut_labels(vertices: np.ndarray, faces: np.ndarray, candidates: ViewCan
     edge_px = edge_length * 0.5 * (ppu[pairs[:, 0]] + ppu[pairs[:, 1]])
     energy = _Energy(candidates, pairs, edge_px, face_colour, seam_cost, colour_scale)
     best = candidates.view[:, 0].astype(np.int32).copy()
-    e0 = energy.total(best)
+    e0 = functools.cache(in_background(energy.total, best, threads=threads))  # (read-only: beside the patch pass)
     label, free, band_cycles = best, None, max_cycles
     seam_share = _seam_share(best, pairs)
     if len(faces) >= coarse_min_faces and seam_share < COARSE_MIN_SEAM_SHARE:
@@ -399,16 +418,16 @@ def graphcut_labels(vertices: np.ndarray, faces: np.ndarray, candidates: ViewCan
                   "faces free at face level, no patch pass", 100 * seam_share, int(free.sum()), len(faces))
     elif len(faces) >= coarse_min_faces:
         if patch is None:
-            patch = patch_faces(vertices, faces, pairs, PATCH_FACES)
-        coarse = build_superfaces(patch, candidates, face_colour, pairs, edge_px)
+            patch, patch_entries = patch_faces(vertices, faces, pairs, PATCH_FACES), None
+        coarse = build_superfaces(patch, candidates, face_colour, pairs, edge_px, patch_entries)
         c_energy = _Energy(coarse.candidates, coarse.pairs, coarse.edge_px, coarse.colour, seam_cost, colour_scale)
-        c_label = _expansions(c_energy, coarse.candidates.view[:, 0].astype(np.int32), max_cycles)
+        c_label = _expansions(c_energy, coarse.candidates.view[:, 0].astype(np.int32), min(max_cycles, COARSE_CYCLES))
         label = c_label[patch]
         unseen = energy.column(None, label) < 0
         label = np.where(unseen, best, label).astype(np.int32)
         e_start = energy.total(label)
-        log.debug("graph cut: start from the patches' photos %.4g, per-face best %.4g", e_start, e0)
-        if e_start > e0:
+        log.debug("graph cut: start from the patches' photos %.4g, per-face best %.4g", e_start, e0())
+        if e_start > e0():
             label = best
         else:  # the face-level pass refines the patches' labelling
             band_cycles = min(max_cycles, BAND_CYCLES)
@@ -425,19 +444,66 @@ def graphcut_labels(vertices: np.ndarray, faces: np.ndarray, candidates: ViewCan
         label = _expansions(energy, label, max_cycles)
     else:
         label = _band_expansions(candidates, pairs, edge_px, face_colour, seam_cost, colour_scale, label, free,
-                                 band_cycles)
+                                 band_cycles, threads)
     e = energy.total(label)
     log.info("graph-cut labelling: energy %.4g -> %.4g (per-face best), %d faces changed photo",
-             e0, e, int((label != candidates.view[:, 0]).sum()))
+             e0(), e, int((label != candidates.view[:, 0]).sum()))
     return label
 
 
 def _band_expansions(candidates: ViewCandidates, pairs: np.ndarray, edge_px: np.ndarray,
                      face_colour: np.ndarray | None, seam_cost: float, colour_scale: float, label: np.ndarray,
-                     free: np.ndarray, max_cycles: int) -> np.ndarray:
+                     free: np.ndarray, max_cycles: int, threads: int | None = 1) -> np.ndarray:
     """Expansion moves in which only the ``free`` faces may switch, solved on the sub-problem of
     the free faces, their fixed neighbours and the edges at free faces (edges between two fixed
-    faces cost the same in every move), so a move costs in proportion to the band, not the mesh."""
+    faces cost the same in every move), so a move costs in proportion to the band, not the mesh.
+
+    Free faces that no chain of free faces joins do not interact (a move's graph falls apart
+    into their pieces), so the band is cut into BAND_PARTS parts of whole connected pieces,
+    solved on ``threads`` threads (None: all cores); the parts are the same on any count."""
+    parts = _band_parts(pairs, free, BAND_PARTS)
+    out = label.copy()
+    for faces, labels in thread_map(lambda part: _band_part(candidates, pairs, edge_px, face_colour, seam_cost,
+                                                            colour_scale, label, part, max_cycles),
+                                    parts, threads):
+        out[faces] = labels
+    return out
+
+
+BAND_PARTS = 2  # the band pass's independent parts (whole connected pieces of free faces)
+
+
+def _band_parts(pairs: np.ndarray, free: np.ndarray, n: int) -> list[np.ndarray]:
+    """``free`` (F,) split into at most ``n`` masks of whole connected pieces (through edges
+    between two free faces), in order of their first face, of about equal face counts."""
+    idx = np.flatnonzero(free)
+    if n <= 1 or len(idx) < 2:
+        return [free]
+    index = np.full(len(free), -1, dtype=np.int64)
+    index[idx] = np.arange(len(idx))
+    both = free[pairs[:, 0]] & free[pairs[:, 1]]
+    a, b = index[pairs[both, 0]], index[pairs[both, 1]]
+    graph = sp.coo_matrix((np.ones(len(a)), (a, b)), shape=(len(idx), len(idx))).tocsr()
+    n_pieces, piece = connected_components(graph, directed=False)  # numbered by first face
+    if n_pieces < 2:
+        return [free]
+    size = np.bincount(piece, minlength=n_pieces)
+    part_of_piece = np.minimum((np.cumsum(size) - size) * n // len(idx), n - 1)
+    part = part_of_piece[piece]
+    out = []
+    for p in range(n):
+        mask = np.zeros(len(free), dtype=bool)
+        mask[idx[part == p]] = True
+        if mask.any():
+            out.append(mask)
+    return out
+
+
+def _band_part(candidates: ViewCandidates, pairs: np.ndarray, edge_px: np.ndarray, face_colour: np.ndarray | None,
+               seam_cost: float, colour_scale: float, label: np.ndarray, free: np.ndarray,
+               max_cycles: int) -> tuple[np.ndarray, np.ndarray]:
+    """The moves of :func:`_band_expansions` on the free faces ``free``: the faces of the
+    sub-problem and their new labels."""
     at_free = free[pairs[:, 0]] | free[pairs[:, 1]]
     sub_pairs = pairs[at_free]
     keep = free.copy()
@@ -449,9 +515,7 @@ def _band_expansions(candidates: ViewCandidates, pairs: np.ndarray, edge_px: np.
                          pixels_per_unit=candidates.pixels_per_unit[faces])
     energy = _Energy(sub, index[sub_pairs], edge_px[at_free], None if face_colour is None else face_colour[faces],
                      seam_cost, colour_scale)
-    out = label.copy()
-    out[faces] = _expansions(energy, label[faces], max_cycles, free[faces])
-    return out
+    return faces, _expansions(energy, label[faces], max_cycles, free[faces])
 
 
 def _expansions(energy: _Energy, label: np.ndarray, max_cycles: int, free: np.ndarray | None = None) -> np.ndarray:

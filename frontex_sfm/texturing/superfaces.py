@@ -46,9 +46,23 @@ class SuperFaces:
     edge_px: np.ndarray
 
 
-def patch_faces(vertices: np.ndarray, faces: np.ndarray, pairs: np.ndarray, target: int = 16) -> np.ndarray:
+def patch_faces(vertices: np.ndarray, faces: np.ndarray, pairs: np.ndarray, target: int = 16,
+                key: np.ndarray | None = None) -> np.ndarray:
     """(F,) int64 patch index of every face (module docstring), patches numbered in order of
-    their first face (deterministic)."""
+    their first face (deterministic). ``key``: :func:`cell_keys` of the same faces and target,
+    if already computed (it needs no ``pairs``, so a caller can make it while they are found)."""
+    if key is None:
+        key = cell_keys(vertices, faces, target)
+    inside = key[pairs[:, 0]] == key[pairs[:, 1]]
+    a, b = pairs[inside, 0], pairs[inside, 1]
+    graph = sp.coo_matrix((np.ones(len(a)), (a, b)), shape=(len(faces), len(faces))).tocsr()
+    _, patch = connected_components(graph, directed=False)
+    return patch.astype(np.int64)
+
+
+def cell_keys(vertices: np.ndarray, faces: np.ndarray, target: int = 16) -> np.ndarray:
+    """(F,) int64 key of every face's grid cell and normal direction (module docstring): faces
+    of one patch share it."""
     # Corner coordinates as 1-D columns (gathers of contiguous columns, not of (F, 3, 3) rows);
     # the same sums and products as the mean of the corners and np.cross.
     p = [[np.ascontiguousarray(vertices[:, d])[faces[:, k]] for d in range(3)] for k in range(3)]
@@ -63,12 +77,7 @@ def patch_faces(vertices: np.ndarray, faces: np.ndarray, pairs: np.ndarray, targ
     axis = np.argmax(np.abs(cross), axis=1)
     direction = 2 * axis + (cross[np.arange(len(faces)), axis] < 0)
     dims = cell.max(axis=0) + 1
-    key = ((cell[:, 0] * dims[1] + cell[:, 1]) * dims[2] + cell[:, 2]) * 6 + direction
-    inside = key[pairs[:, 0]] == key[pairs[:, 1]]
-    a, b = pairs[inside, 0], pairs[inside, 1]
-    graph = sp.coo_matrix((np.ones(len(a)), (a, b)), shape=(len(faces), len(faces))).tocsr()
-    _, patch = connected_components(graph, directed=False)
-    return patch.astype(np.int64)
+    return ((cell[:, 0] * dims[1] + cell[:, 1]) * dims[2] + cell[:, 2]) * 6 + direction
 
 
 def rank_photos(owner: np.ndarray, photo: np.ndarray, score: np.ndarray, n_patch: int, n_photos: int, K: int,
@@ -101,21 +110,32 @@ def rank_photos(owner: np.ndarray, photo: np.ndarray, score: np.ndarray, n_patch
 
 
 def build_superfaces(patch: np.ndarray, candidates: ViewCandidates, face_colour: np.ndarray | None,
-                     pairs: np.ndarray, edge_px: np.ndarray) -> SuperFaces:
-    """The labelling problem over the patches ``patch`` (F,) of faces (module docstring)."""
+                     pairs: np.ndarray, edge_px: np.ndarray, entries: tuple | None = None) -> SuperFaces:
+    """The labelling problem over the patches ``patch`` (F,) of faces (module docstring).
+
+    ``entries``: the distinct (patch, photo) pairs of the faces' candidates if the caller has
+    them, ``(owner (N,), photo (N,), inverse (F K,), colour (N + 1, 3))`` sorted by patch, then
+    photo, ``inverse`` the pair of every (face, candidate) (N: no photo) and ``colour`` the
+    colour every face of the pair shows in ``face_colour`` (colours read by patches,
+    face_colours.PatchEntries): the same problem without grouping and averaging every face's
+    entries (the mean of equal colours is that colour)."""
     n_patch = int(patch.max()) + 1 if len(patch) else 0
     view = candidates.view
     F, K = view.shape
     n_photos = int(view.max()) + 1 if (view >= 0).any() else 1
-    # One key per (face, candidate) entry, in the row-major order of the (F, K) arrays (flat, no
-    # gathers); entries without a photo go to one spare key past the rest, which is dropped.
-    spare = n_patch * n_photos
-    key = np.where(view >= 0, patch[:, None] * n_photos + view, spare).ravel()
-    keys, inverse = group_keys(key, spare + 1)
-    n_keys = len(keys) - 1 if len(keys) and keys[-1] == spare else len(keys)
-    keys = keys[:n_keys]
+    if entries is not None:
+        owner, photo, inverse, entry_colour = entries
+        n_keys = len(owner)
+    else:
+        # One key per (face, candidate) entry, in the row-major order of the (F, K) arrays (flat,
+        # no gathers); entries without a photo go to one spare key past the rest, which is dropped.
+        spare = n_patch * n_photos
+        key = np.where(view >= 0, patch[:, None] * n_photos + view, spare).ravel()
+        keys, inverse = group_keys(key, spare + 1)
+        n_keys = len(keys) - 1 if len(keys) and keys[-1] == spare else len(keys)
+        keys = keys[:n_keys]
+        owner, photo = keys // n_photos, keys % n_photos
     score = np.bincount(inverse, weights=candidates.score.ravel(), minlength=n_keys)[:n_keys]
-    owner, photo = keys // n_photos, keys % n_photos
     o, r, sel = rank_photos(owner, photo, score, n_patch, n_photos, K)
     p_view = np.full((n_patch, K), -1, dtype=np.int32)
     p_score = np.zeros((n_patch, K), dtype=np.float32)
@@ -123,7 +143,11 @@ def build_superfaces(patch: np.ndarray, candidates: ViewCandidates, face_colour:
     p_score[o, r] = score[sel]
     p_view[p_score <= 0] = -1
     colour = None
-    if face_colour is not None:
+    if face_colour is not None and entries is not None:
+        colour = np.full((n_patch, K, 3), np.nan, dtype=np.float32)
+        colour[o, r] = entry_colour[sel]
+        colour[p_view < 0] = np.nan
+    elif face_colour is not None:
         c = face_colour.reshape(-1, 3)  # entry f K + k, as key
         known = np.isfinite(c[:, 0])
         n = np.bincount(inverse, weights=known, minlength=n_keys)[:n_keys]
