@@ -176,9 +176,13 @@ class TextureOptions(_Options):
                                  description="photos seeing a face more obliquely than acos(this) do not paint it")
     chart_strategy: Literal["auto", "xatlas", "front_planes"] = Field(
         "auto", description="xatlas: xatlas's own charts; front_planes: charts of connected faces "
-                            "with the same view laid flat on their front plane, packed by xatlas; "
+                            "with the same view laid flat on their front plane, packed on shelves; "
                             "auto: xatlas up to xatlas_max_faces faces")
-    xatlas_max_faces: PositiveInt = 50000
+    # xatlas's chart computation grows faster than the faces (here: 0.3 s at 5k faces, 1.4 s at
+    # 20k, several seconds beyond) while front planes take 0.02 s with the same PSNR (a 20k-face
+    # curved object: 40.92 / 41.11 dB both) on a page about 20 % larger.
+    xatlas_max_faces: PositiveInt = Field(
+        5000, description="auto chart strategy: xatlas up to this many faces, front_planes above")
     visibility_resolution: PositiveInt = Field(
         1024, description="long side, pixels, of the depth map ray cast per photo for occlusion")
     depth_tolerance: PositiveFloat = Field(

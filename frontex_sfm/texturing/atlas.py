@@ -9,10 +9,12 @@ glTF uv = texel / page size.
 
 Strategies (``chart_strategy``):
 
-* ``xatlas``: xatlas computes charts and packs them (best charts; about 10 s per 80k faces).
+* ``xatlas``: xatlas computes charts and packs them (tightest pages; its charts take 0.3 s at 5k
+  faces, 1.4 s at 20k and grow faster than the faces, so ``auto`` uses it up to 5,000 faces).
   Faces of each density are scaled by their density over the reference density given to
   xatlas's packer and share no vertex with other densities, so xatlas's charts never mix
-  densities. All go in as one xatlas mesh (several meshes crash xatlas 0.0.11, see run()).
+  densities. All go in as one xatlas mesh, in a child process (xatlas_process.py: several
+  meshes crash xatlas 0.0.11, and its destructor can hang).
 * ``front_planes``: for dense meshes. Faces sharing the chosen photo and a normal direction bin
   (26 directions, so normals in a chart stay within about 25 degrees of each other) form
   connected charts; each chart is laid flat on its own front plane (the plane of its mean
@@ -454,7 +456,7 @@ def uses_xatlas(num_faces: int, strategy: str, xatlas_max_faces: int) -> bool:
 
 
 def build_atlas(vertices, faces, normals, areas, label, *, texels_per_unit: np.ndarray, texel_size: float,
-                max_page_size: int, gutter: int, strategy: str = "auto", xatlas_max_faces: int = 50000,
+                max_page_size: int, gutter: int, strategy: str = "auto", xatlas_max_faces: int = 5000,
                 charts: np.ndarray | None = None, xatlas_child: xatlas_process.XatlasChild | None = None) -> Atlas:
     """Charts + packing with the chosen strategy (see module docstring).
 
