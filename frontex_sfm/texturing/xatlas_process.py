@@ -170,9 +170,10 @@ def charts(positions: np.ndarray, faces: np.ndarray, *, pack_options: dict, reso
             tail = err.decode(errors="replace").strip().splitlines()[-1:] or [""]
             failures.append(f"exit status {proc.returncode} {tail[0]}".strip())
         finally:
-            for stream in (proc.stdin, proc.stdout, proc.stderr):
-                if stream is not None and not stream.closed:
-                    stream.close()
+            # communicate() closed the pipes; a call interrupted (Ctrl-C) leaves no child behind
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
         log.warning("atlas: xatlas attempt %d of %d failed (%s)%s", attempt + 1, ATTEMPTS, failures[-1],
                     "; trying again" if attempt + 1 < ATTEMPTS else "")
     raise XatlasFailed(f"{ATTEMPTS} attempts, the last: {failures[-1]}")
